@@ -1,0 +1,150 @@
+"""The `ilc-pin` command line: one function per subcommand, `main(argv)` dispatches.
+
+Errors a user can cause (`IlcError`) print one paragraph and exit with code 2; `--debug`
+shows the traceback. Ctrl-C during a run keeps every finished trial (exit code 130).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Sequence
+
+from .errors import IlcError
+
+log = logging.getLogger("ilc_pin")
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+PAPER_CONFIGS = REPO_ROOT / "configs" / "paper"
+
+EPILOG = """examples:
+  ilc-pin run configs/paper/ex1b_law2b.yaml            learn, writing runs/ex1b_law2b/
+  ilc-pin run configs/paper/ex1b_law2b.yaml --resume   continue an interrupted run
+  ilc-pin reproduce --out runs/paper                   the paper's Example 1 table
+"""
+
+
+def _progress_line(p: "Progress") -> str:  # noqa: F821  (imported lazily)
+    t = p.trial
+    J = f"{t.J:.4e}" if t.J == t.J else "diverged"
+    phase = f"  [{p.phase}]" if p.phase != "tracking" else ""
+    return (f"iter {t.index:3d}  J = {J:>11}  best = {p.best_J:.4e}  "
+            f"t = {p.elapsed:6.2f} s{phase}")
+
+
+def run_config(config_path: Path, out: Path | None, resume: bool,
+               echo: Callable[[str], None] | None) -> tuple[dict, Path]:
+    """Load, build and run one config; returns (summary, result folder)."""
+    from .config import load_config
+    from .experiment import build_experiment
+
+    cfg = load_config(config_path)
+    out_dir = out if out is not None else Path("runs") / str(cfg.name)
+    experiment = build_experiment(cfg)
+    if echo:
+        echo(f"{cfg.name}: {experiment.robot.name} ({experiment.robot.nv} joints), "
+             f"N = {cfg.time.N} samples, writing {out_dir}")
+    summary = experiment.loop.run(out_dir, cfg.resolved(), resume=resume,
+                                  on_trial=(lambda p: echo(_progress_line(p))) if echo else None)
+    return summary, out_dir
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    echo = None if args.quiet else print
+    try:
+        summary, out_dir = run_config(Path(args.config), args.out and Path(args.out),
+                                      args.resume, echo)
+    except KeyboardInterrupt:
+        print("\ninterrupted: every finished trial is kept; continue with --resume",
+              file=sys.stderr)
+        return 130
+    J = summary["J"][-1]
+    print(f"{summary['stop_reason']} after {summary['iterations']} iterations: "
+          f"J = {J if J is None else f'{J:.4e}'} (best {summary['best_J']:.4e} at trial "
+          f"{summary['best_trial']}); results in {out_dir}")
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .reproduce import reproduce
+
+    configs = sorted(Path(args.configs).glob("*.yaml"))
+    if not configs:
+        raise IlcError(f"no *.yaml configs in {args.configs}")
+    start = time.perf_counter()
+    table = reproduce(configs, Path(args.out), echo=None if args.quiet else print)
+    print(f"wrote {table} ({len(configs)} runs, {time.perf_counter() - start:.1f} s)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ilc-pin",
+        description="Iterative learning control for URDF robot arms on Pinocchio: each trial "
+                    "of a repeated task improves the feedforward torque.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--debug", action="store_true", help="show tracebacks and debug logs")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("run", help="learn from a YAML config, one line per iteration",
+                       description="Run trials and learning updates until J < tolerance, the "
+                       "iteration limit, divergence or (if enabled) no improvement. Every "
+                       "finished trial is written to the output folder as it completes.")
+    p.add_argument("config", help="YAML experiment config (see configs/)")
+    p.add_argument("--out", help="result folder (default: runs/<config name>)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run in --out from its last finished trial")
+    p.add_argument("--quiet", action="store_true", help="print only the final line")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("reproduce", help="run the paper's configs and write table.md",
+                       description="Run every config in configs/paper/ and write "
+                       "OUT/table.md comparing our J and iterations with the paper's.")
+    p.add_argument("--out", default="runs/reproduce", help="output folder (default: %(default)s)")
+    p.add_argument("--configs", default=str(PAPER_CONFIGS),
+                   help="folder of configs to run (default: the paper's)")
+    p.add_argument("--quiet", action="store_true", help="print only the final line")
+    p.set_defaults(func=cmd_reproduce)
+
+    for register in _extra_commands():
+        register(sub)
+    return parser
+
+
+def _extra_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
+    """Subcommands that live with their feature (viewer, plots, check): each module has a
+    `register(subparsers)`; they import their heavy dependencies only when run."""
+    registers = []
+    for name in ("viewer_cli", "plots_cli", "check_cli"):
+        try:
+            module = __import__(f"ilc_pin.{name}", fromlist=["register"])
+        except ModuleNotFoundError as exc:
+            if exc.name != f"ilc_pin.{name}":
+                raise
+            continue
+        registers.append(module.register)
+    return registers
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args))
+    except IlcError as exc:
+        if args.debug:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

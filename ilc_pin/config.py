@@ -1,0 +1,380 @@
+"""YAML -> validated, frozen configuration. The only module that reads YAML configs.
+
+Validation is strict: unknown keys, wrong types and non-finite numbers are errors that name
+the field's path (`learning.updates[0].L`) and what was expected. Shapes that depend on the
+robot (gains, start vectors) are checked when the experiment is built (`experiment.py`),
+with the same kind of message.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import typing
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import yaml
+from pydantic import (BaseModel, ConfigDict, Field, NonNegativeFloat, PositiveFloat,
+                      PositiveInt, ValidationError, model_validator)
+
+from .errors import ConfigError
+from .robot import known_robot_names
+
+Gain = Union[float, list[float], list[list[float]]]
+"""A gain matrix: a scalar (times identity), a vector (diagonal) or a full matrix."""
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class InertiaCfg(Strict):
+    """Change one link's inertial parameters (exactly one of scale, mass)."""
+
+    link: str
+    scale: PositiveFloat | None = None
+    mass: PositiveFloat | None = None
+
+    @model_validator(mode="after")
+    def _one(self) -> "InertiaCfg":
+        if (self.scale is None) == (self.mass is None):
+            raise ValueError("give exactly one of 'scale' or 'mass'")
+        return self
+
+
+class PayloadCfg(Strict):
+    frame: str
+    mass: PositiveFloat
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class RobotCfg(Strict):
+    """source: a robot name or a URDF path (relative to the config file)."""
+
+    source: str
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    locked_joints: list[str] | None = None
+    inertia: list[InertiaCfg] = []
+    payloads: list[PayloadCfg] = []
+    damping: dict[str, NonNegativeFloat] = {}
+
+
+class PlantCfg(Strict):
+    """The simulated plant. torque: rigid body dynamics of `robot` (default: the learner's
+    robot config, i.e. an exact model); kinematic: the paper's model (18) with damping D."""
+
+    type: Literal["torque", "kinematic"] = "torque"
+    robot: RobotCfg | None = None
+    damping: Gain = 0.0
+
+
+class TimeCfg(Strict):
+    dt: PositiveFloat
+    T: PositiveFloat
+
+    @model_validator(mode="after")
+    def _multiple(self) -> "TimeCfg":
+        n = self.T / self.dt
+        if abs(n - round(n)) > 1e-6 * max(1.0, n):
+            raise ValueError(f"T = {self.T} s is not a multiple of dt = {self.dt} s "
+                             f"(T/dt = {n:.6g}); choose T = k * dt")
+        return self
+
+    @property
+    def N(self) -> int:
+        return int(round(self.T / self.dt))
+
+
+class CircleRef(Strict):
+    """Paper eq. (17): r1 = [a (1 - cos wt); a sin wt] + r1(0) in coordinates `axes`."""
+
+    type: Literal["circle"]
+    amplitude: float
+    omega: float
+    start: list[float] | None = None
+    axes: tuple[int, int] = (0, 1)
+
+
+class RampStepRef(Strict):
+    """Example 1C: velocity v_before until t_step, then v_after (continuous position)."""
+
+    type: Literal["ramp_step"]
+    v_before: list[float]
+    v_after: list[float]
+    t_step: PositiveFloat
+    start: list[float] | None = None
+
+
+class CosineRef(Strict):
+    """r1 = start + amplitude (1 - cos wt) / 2 per coordinate: starts at rest."""
+
+    type: Literal["cosine"]
+    amplitude: list[float]
+    omega: float
+    start: list[float] | None = None
+
+
+ReferenceCfg = Annotated[Union[CircleRef, RampStepRef, CosineRef], Field(discriminator="type")]
+
+
+class InitialStateCfg(Strict):
+    """q0: joint positions at t = 0 (default: the reference start for joint outputs, the
+    neutral configuration for task outputs). velocity: `on_reference` (q_dot(0) = r2(0), or
+    J^+ r2(0) in task space; "e0 = 0") or `at_rest` (q_dot(0) = 0)."""
+
+    q0: list[float] | None = None
+    velocity: Literal["on_reference", "at_rest"] = "on_reference"
+
+
+class OutputCfg(Strict):
+    """joint: y = [q; q_dot]; task: y = [p; p_dot] of `frame`, p the chosen world axes."""
+
+    type: Literal["joint", "task"] = "joint"
+    frame: str | None = None
+    axes: list[Literal["x", "y", "z"]] = ["x", "y"]
+    jacobian: Literal["full", "simplified"] = "full"
+
+
+class FeedbackCfg(Strict):
+    """none; pd: u_fb = Kp e1 + Kv e2; velocity_damping: u_fb = -Kv q_dot."""
+
+    type: Literal["none", "pd", "velocity_damping"] = "none"
+    Kp: Gain | None = None
+    Kv: Gain | None = None
+
+    @model_validator(mode="after")
+    def _gains(self) -> "FeedbackCfg":
+        need = {"none": (), "pd": ("Kp", "Kv"), "velocity_damping": ("Kv",)}[self.type]
+        for name in need:
+            if getattr(self, name) is None:
+                raise ValueError(f"feedback type '{self.type}' needs '{name}'")
+        return self
+
+
+class SaturationCfg(Strict):
+    """|u_i| <= limit: a number, one number per joint, or `urdf` (the effort limits)."""
+
+    limit: Union[Literal["urdf"], PositiveFloat, list[PositiveFloat]]
+
+
+class UpdateCfg(Strict):
+    """One learning update: law 1 or 2 with operator a, b or c.
+
+    a: damping (damped pseudoinverse), constant_inertia; b: L (nv x 2m) or Lp and Lv;
+    c: Q (2m x 2m).
+    """
+
+    law: Literal[1, 2]
+    operator: Literal["a", "b", "c"]
+    constant_inertia: bool = False
+    damping: NonNegativeFloat = 0.0
+    L: list[list[float]] | None = None
+    Lp: Gain | None = None
+    Lv: Gain | None = None
+    Q: Gain | None = None
+
+    @model_validator(mode="after")
+    def _operator_fields(self) -> "UpdateCfg":
+        if self.operator == "b" and self.L is None and (self.Lp is None or self.Lv is None):
+            raise ValueError("operator 'b' needs 'L' (a matrix) or both 'Lp' and 'Lv'")
+        if self.operator == "b" and self.L is not None and (self.Lp or self.Lv) is not None:
+            raise ValueError("operator 'b': give either 'L' or 'Lp' and 'Lv', not both")
+        if self.operator == "c" and self.Q is None:
+            raise ValueError("operator 'c' needs 'Q'")
+        allowed = {"a": {"constant_inertia", "damping"}, "b": {"L", "Lp", "Lv", "damping"},
+                   "c": {"Q"}}[self.operator]
+        extra = {k for k in self.model_fields_set - {"law", "operator"} if k not in allowed}
+        if extra:
+            raise ValueError(f"operator '{self.operator}' does not use {sorted(extra)}; "
+                             f"it takes {sorted(allowed)}")
+        return self
+
+
+class PhaseCfg(Strict):
+    """A phase of the run: `iterations` updates (or, if omitted, until J < tolerance)."""
+
+    name: str
+    updates: list[UpdateCfg] | None = None
+    iterations: PositiveInt | None = None
+
+
+class LearningCfg(Strict):
+    """updates: summed each iteration (e.g. 1.a & 2.b). initial_u_ff: a .npy file of shape
+    (N, nv) for trial 0 (default zeros)."""
+
+    updates: list[UpdateCfg] = []
+    law1_boundary: Literal["one_sided", "repeat"] = "one_sided"
+    phases: list[PhaseCfg] | None = None
+    initial_u_ff: str | None = None
+
+
+class StopCfg(Strict):
+    tolerance: PositiveFloat = 1e-4
+    max_iterations: Annotated[int, Field(ge=0)] = 50
+    patience: PositiveInt | None = None
+    min_improvement: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.0
+    J_factor: PositiveFloat = 1e6
+    state_limit: PositiveFloat = 1e3
+
+
+class PaperCfg(Strict):
+    """What the paper reports for this configuration (for `ilc-pin reproduce`)."""
+
+    example: str
+    row: str
+    J_over_1e4: float | None = None
+    iterations: int | None = None
+    manipulability_before: float | None = None
+    manipulability_after: float | None = None
+    reading: str = ""
+
+
+class Config(Strict):
+    """A whole experiment. See configs/ for examples and README.md for every field."""
+
+    name: str | None = None
+    description: str = ""
+    robot: RobotCfg
+    plant: PlantCfg = PlantCfg()
+    time: TimeCfg
+    reference: ReferenceCfg
+    initial_state: InitialStateCfg = InitialStateCfg()
+    output: OutputCfg = OutputCfg()
+    feedback: FeedbackCfg = FeedbackCfg()
+    saturation: SaturationCfg | None = None
+    learning: LearningCfg = LearningCfg()
+    stop: StopCfg = StopCfg()
+    paper: PaperCfg | None = None
+
+    def resolved(self) -> dict[str, Any]:
+        """The config with every default filled in, as plain data (written to config.yaml)."""
+        return self.model_dump(mode="json")
+
+
+# ---- loading and error messages -------------------------------------------------------
+
+def _format_loc(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out or "(top level)"
+
+
+def _fields_at(loc: tuple[Any, ...]) -> tuple[str, list[str]]:
+    """Walk the schema along an error location; return (printable path, allowed keys)."""
+    node: Any = Config
+    path: list[Any] = []
+    for part in loc:
+        node = _unwrap(node, part)
+        if isinstance(part, str) and isinstance(node, type) and issubclass(node, BaseModel) \
+                and part in node.model_fields:
+            path.append(part)
+            node = node.model_fields[part].annotation
+        elif isinstance(part, int):
+            path.append(part)
+            args = typing.get_args(node)
+            node = args[0] if args else node
+    node = _unwrap(node, None)
+    keys = list(node.model_fields) if isinstance(node, type) and issubclass(node, BaseModel) else []
+    return _format_loc(tuple(path)), keys
+
+
+def _unwrap(node: Any, tag: Any) -> Any:
+    """Strip Optional/Annotated/list; pick the union member matching a discriminator tag."""
+    for _ in range(5):
+        origin = typing.get_origin(node)
+        if origin is Annotated:
+            node = typing.get_args(node)[0]
+        elif origin is Union or str(origin) == "types.UnionType":
+            members = [a for a in typing.get_args(node) if a is not type(None)]
+            models = [a for a in members if isinstance(a, type) and issubclass(a, BaseModel)]
+            match = [a for a in models if "type" in a.model_fields
+                     and tag in typing.get_args(a.model_fields["type"].annotation)]
+            node = match[0] if match else (models[0] if len(models) == 1 else members[0])
+        elif origin is list and isinstance(tag, int):
+            return node
+        else:
+            return node
+    return node
+
+
+def _describe(err: dict[str, Any]) -> str:
+    loc = tuple(err["loc"])
+    if err["type"] == "extra_forbidden":
+        path, keys = _fields_at(loc[:-1])
+        key = str(loc[-1])
+        close = difflib.get_close_matches(key, keys, n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        where = f" in '{path}'" if loc[:-1] else ""
+        return f"unknown key '{key}'{where}{hint} Allowed keys: {', '.join(keys)}"
+    path, _ = _fields_at(loc)
+    if err["type"] == "missing":
+        return f"missing required key '{path}'"
+    if err["type"] in ("finite_number",):
+        return f"'{path}' must be a finite number, got {err.get('input')!r}"
+    return f"'{path}': {err['msg']} (got {err.get('input')!r})"
+
+
+def parse_config(data: Any, base_dir: Path | None = None, source: str = "config") -> Config:
+    """Validate plain data (as loaded from YAML) into a `Config`; relative URDF and .npy
+    paths are made absolute against base_dir."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a mapping of keys at the top level, got "
+                          f"{type(data).__name__}")
+    _reject_non_finite(data, ())
+    try:
+        cfg = Config.model_validate(data)
+    except ValidationError as exc:
+        msgs = [_describe(e) for e in exc.errors()]
+        raise ConfigError(f"{source}: invalid configuration:\n  - " + "\n  - ".join(msgs)) from None
+    return _absolute_paths(cfg, base_dir) if base_dir is not None else cfg
+
+
+def _reject_non_finite(data: Any, loc: tuple[Any, ...]) -> None:
+    """YAML reads .nan / .inf as floats: reject them with their path before validation."""
+    if isinstance(data, dict):
+        for k, v in data.items():
+            _reject_non_finite(v, loc + (k,))
+    elif isinstance(data, list):
+        for i, v in enumerate(data):
+            _reject_non_finite(v, loc + (i,))
+    elif isinstance(data, float) and not math.isfinite(data):
+        raise ConfigError(f"'{_format_loc(loc)}' must be a finite number, got {data}")
+
+
+def _absolute(path: str, base_dir: Path) -> str:
+    p = Path(path).expanduser()
+    return str(p if p.is_absolute() else (base_dir / p).resolve())
+
+
+def _absolute_robot(robot: RobotCfg, base_dir: Path) -> RobotCfg:
+    if robot.source in known_robot_names():
+        return robot
+    return robot.model_copy(update={"source": _absolute(robot.source, base_dir)})
+
+
+def _absolute_paths(cfg: Config, base_dir: Path) -> Config:
+    update: dict[str, Any] = {"robot": _absolute_robot(cfg.robot, base_dir)}
+    if cfg.plant.robot is not None:
+        update["plant"] = cfg.plant.model_copy(
+            update={"robot": _absolute_robot(cfg.plant.robot, base_dir)})
+    if cfg.learning.initial_u_ff is not None:
+        update["learning"] = cfg.learning.model_copy(
+            update={"initial_u_ff": _absolute(cfg.learning.initial_u_ff, base_dir)})
+    return cfg.model_copy(update=update)
+
+
+def load_config(path: str | Path) -> Config:
+    """Read a YAML config file safely and validate it; `ConfigError` on any problem."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"config file not found: {path}")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    cfg = parse_config(data, path.resolve().parent, str(path))
+    if cfg.name is None:
+        cfg = cfg.model_copy(update={"name": path.stem})
+    return cfg

@@ -1,0 +1,19 @@
+"""The exception hierarchy of ilc_pin: every error a user can cause is an `IlcError`."""
+
+from __future__ import annotations
+
+
+class IlcError(Exception):
+    """Base of all ilc_pin errors; its message says what was wrong and how to fix it."""
+
+
+class ConfigError(IlcError):
+    """A configuration value is missing, misspelt, of the wrong type or shape."""
+
+
+class RobotError(IlcError):
+    """A robot cannot be loaded: missing or malformed URDF, unknown name, unknown frame."""
+
+
+class ResultsError(IlcError):
+    """A result folder is missing, incomplete or unreadable."""

@@ -1,0 +1,222 @@
+"""Config -> experiment: the learner's robot, the plant, reference, output map, feedback and
+learning loop, built once. Shape checks that need the robot happen here, naming the field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .config import Config, Gain, RobotCfg, UpdateCfg
+from .errors import ConfigError
+from .feedback import PD, Feedback, NoFeedback, VelocityDamping
+from .learning import (ConstantGain, LawUpdate, LearnerModel, Pseudoinverse,
+                       SteepestDescent)
+from .learning.base import Update
+from .learning.laws import Law1, Law2
+from .loop import LearningLoop, Phase, StopRule
+from .outputs import JointOutput, OutputMap
+from .plant import KinematicPlant, Plant, TorquePlant
+from .reference import Circle, Cosine, RampStep, Reference
+from .robot import InertiaOverride, Payload, Robot, load_robot
+from .trial import TrialRunner
+
+
+def gain_matrix(value: Gain, rows: int, cols: int, path: str) -> np.ndarray:
+    """A scalar (times identity), a vector (diagonal) or a full matrix, shape (rows, cols)."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0 and rows == cols:
+        return float(a) * np.eye(rows)
+    if a.ndim == 1 and len(a) == rows == cols:
+        return np.diag(a)
+    if a.ndim == 2 and a.shape == (rows, cols):
+        return a
+    expected = f"a {rows}x{cols} matrix" + (
+        f", {rows} diagonal values or one number" if rows == cols else "")
+    raise ConfigError(f"'{path}': expected {expected}, got shape {a.shape} ({value!r})")
+
+
+def vector(value: list[float] | None, n: int, path: str) -> np.ndarray:
+    a = np.asarray(value, dtype=float)
+    if a.shape != (n,):
+        raise ConfigError(f"'{path}': expected {n} values, got {len(a) if a.ndim else 1} "
+                          f"({value!r})")
+    return a
+
+
+def build_robot(cfg: RobotCfg) -> Robot:
+    """A fresh Robot (own pin.Model) from a robot section."""
+    return load_robot(
+        cfg.source, gravity=cfg.gravity, locked_joints=cfg.locked_joints,
+        inertia_overrides=[InertiaOverride(i.link, i.scale, i.mass) for i in cfg.inertia],
+        payloads=[Payload(p.frame, p.mass, p.offset) for p in cfg.payloads],
+        damping=cfg.damping)
+
+
+@dataclass
+class Experiment:
+    """All parts of one learning experiment, built from a `Config`."""
+
+    config: Config
+    robot: Robot
+    plant: Plant
+    output: OutputMap
+    reference: Reference
+    feedback: Feedback
+    runner: TrialRunner
+    loop: LearningLoop
+
+    @property
+    def resolved_config(self) -> dict[str, Any]:
+        return self.config.resolved()
+
+
+def build_output(cfg: Config, robot: Robot) -> OutputMap:
+    if cfg.output.type == "joint":
+        return JointOutput(robot.nv)
+    from .task import build_task_output  # task space lives in its own module
+
+    return build_task_output(cfg, robot)
+
+
+def build_reference(cfg: Config, start: np.ndarray, m: int) -> Reference:
+    ref = cfg.reference
+    if ref.start is not None:
+        start = vector(ref.start, m, "reference.start")
+    if ref.type == "circle":
+        for a in ref.axes:
+            if not 0 <= a < m:
+                raise ConfigError(f"'reference.axes': {list(ref.axes)} must index the {m} "
+                                  f"output coordinates (0..{m - 1})")
+        if ref.axes[0] == ref.axes[1]:
+            raise ConfigError("'reference.axes': the two axes must differ")
+        return Circle(start, ref.amplitude, ref.omega, tuple(ref.axes))
+    if ref.type == "ramp_step":
+        return RampStep(start, vector(ref.v_before, m, "reference.v_before"),
+                        vector(ref.v_after, m, "reference.v_after"), ref.t_step)
+    return Cosine(start, vector(ref.amplitude, m, "reference.amplitude"), ref.omega)
+
+
+def build_feedback(cfg: Config, nv: int, m: int) -> Feedback:
+    fb = cfg.feedback
+    if fb.type == "none":
+        return NoFeedback(nv)
+    if fb.type == "pd":
+        return PD(gain_matrix(fb.Kp, nv, m, "feedback.Kp"), gain_matrix(fb.Kv, nv, m, "feedback.Kv"))
+    return VelocityDamping(gain_matrix(fb.Kv, nv, nv, "feedback.Kv"))
+
+
+def build_update(u: UpdateCfg, path: str, learner: LearnerModel, boundary: str) -> Update:
+    nv, ny = learner.nv, learner.output.ny
+    law = Law1(boundary) if u.law == 1 else Law2()
+    if u.operator == "a":
+        op: Any = Pseudoinverse(learner, u.constant_inertia, u.damping)
+    elif u.operator == "b":
+        if u.L is not None:
+            L = gain_matrix(u.L, nv, 2 * nv, f"{path}.L")
+        else:
+            L = np.hstack([gain_matrix(u.Lp, nv, nv, f"{path}.Lp"),
+                           gain_matrix(u.Lv, nv, nv, f"{path}.Lv")])
+        op = ConstantGain(learner, L, u.damping)
+    else:
+        op = SteepestDescent(learner, gain_matrix(u.Q, ny, ny, f"{path}.Q"))
+    return LawUpdate(law, op)
+
+
+def build_phases(cfg: Config, learner: LearnerModel) -> list[Phase]:
+    lc = cfg.learning
+    base = [build_update(u, f"learning.updates[{i}]", learner, lc.law1_boundary)
+            for i, u in enumerate(lc.updates)]
+    if not lc.phases:
+        return [Phase("tracking", base)]
+    phases = []
+    for j, p in enumerate(lc.phases):
+        ups = base if p.updates is None else [
+            build_update(u, f"learning.phases[{j}].updates[{i}]", learner, lc.law1_boundary)
+            for i, u in enumerate(p.updates)]
+        phases.append(Phase(p.name, ups, p.iterations))
+    names = [p.name for p in phases]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"'learning.phases': names must be unique, got {names}")
+    return phases
+
+
+def build_plant(cfg: Config, nv: int) -> Plant:
+    if cfg.plant.type == "kinematic":
+        D = gain_matrix(cfg.plant.damping, nv, nv, "plant.damping")
+        if np.count_nonzero(D - np.diag(np.diag(D))):
+            raise ConfigError("'plant.damping': the kinematic plant takes a diagonal D")
+        return KinematicPlant(nv, cfg.time.dt, np.diag(D))
+    plant_robot = build_robot(cfg.plant.robot or cfg.robot)  # its own model, never shared
+    if plant_robot.nv != nv:
+        raise ConfigError(f"'plant.robot' has {plant_robot.nv} joints but the learner's robot "
+                          f"has {nv}; they must match")
+    return TorquePlant(plant_robot, cfg.time.dt)
+
+
+def u_limit(cfg: Config, robot: Robot) -> np.ndarray | None:
+    if cfg.saturation is None:
+        return None
+    lim = cfg.saturation.limit
+    if lim == "urdf":
+        return robot.limits.tau_max
+    if isinstance(lim, list):
+        return vector(lim, robot.nv, "saturation.limit")
+    return np.full(robot.nv, float(lim))
+
+
+def initial_u_ff(cfg: Config, N: int, nv: int) -> np.ndarray | None:
+    if cfg.learning.initial_u_ff is None:
+        return None
+    path = Path(cfg.learning.initial_u_ff)
+    if not path.is_file():
+        raise ConfigError(f"'learning.initial_u_ff': file not found: {path}")
+    u = np.load(path)
+    if u.shape != (N, nv) or not np.isfinite(u).all():
+        raise ConfigError(f"'learning.initial_u_ff': expected finite array of shape "
+                          f"({N}, {nv}), got {u.shape}")
+    return u
+
+
+def build_experiment(cfg: Config) -> Experiment:
+    """Build every part of the experiment; raises ConfigError/RobotError on bad input."""
+    robot = build_robot(cfg.robot)
+    nv = robot.nv
+    output = build_output(cfg, robot)
+    q0 = _initial_q(cfg, robot)
+    start = q0.copy() if cfg.output.type == "joint" else output.measure(q0, np.zeros(nv))[
+        :output.m]
+    reference = build_reference(cfg, start, output.m)
+    t = np.arange(cfg.time.N + 1) * cfg.time.dt
+    r = reference.sample(t)
+    if cfg.output.type == "joint" and not np.allclose(r[0, :nv], q0):
+        raise ConfigError(f"'initial_state.q0' {q0.tolist()} differs from the reference start "
+                          f"{r[0, :nv].tolist()}; omit one of them")
+    v0 = (output.initial_velocity(q0, r[0, output.m:])
+          if cfg.initial_state.velocity == "on_reference" else np.zeros(nv))
+    plant = build_plant(cfg, nv)
+    learner = LearnerModel(robot if cfg.plant.type == "torque" else None, output, cfg.time.dt, nv)
+    feedback = build_feedback(cfg, nv, output.m)
+    runner = TrialRunner(plant, output, feedback, t, r, q0, v0, u_limit(cfg, robot),
+                         cfg.stop.state_limit)
+    s = cfg.stop
+    loop = LearningLoop(runner, build_phases(cfg, learner),
+                        StopRule(s.tolerance, s.max_iterations, s.patience, s.min_improvement,
+                                 s.J_factor),
+                        initial_u_ff(cfg, cfg.time.N, nv),
+                        getattr(output, "summary_extras", None))
+    return Experiment(cfg, robot, plant, output, reference, feedback, runner, loop)
+
+
+def _initial_q(cfg: Config, robot: Robot) -> np.ndarray:
+    if cfg.initial_state.q0 is not None:
+        return vector(cfg.initial_state.q0, robot.nq, "initial_state.q0")
+    if cfg.output.type == "joint":
+        if cfg.reference.start is None:
+            raise ConfigError("joint-space reference needs a start: give 'reference.start' or "
+                              "'initial_state.q0'")
+        return vector(cfg.reference.start, robot.nq, "reference.start")
+    return robot.neutral()

@@ -1,0 +1,50 @@
+"""Feedback laws u_fb(e, y) evaluated at every sample; the plant input is u = u_ff + u_fb.
+
+Each law is linear in the measured signals and is evaluated in the per-sample loop, so it
+is kept to one matrix-vector product.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+
+class Feedback(ABC):
+    """A feedback law: joint torque (or acceleration) from the output error e = r - y."""
+
+    @abstractmethod
+    def __call__(self, e: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """u_fb for output error e, shape (2 m,), and joint velocity v, shape (nv,);
+        returns shape (nv,)."""
+
+
+class NoFeedback(Feedback):
+    """u_fb = 0 (paper Example 1A: pure feedforward)."""
+
+    def __init__(self, nv: int) -> None:
+        self._zero = np.zeros(nv)
+
+    def __call__(self, e: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return self._zero
+
+
+class PD(Feedback):
+    """u_fb = Kp e1 + Kv e2 (paper Example 1B); Kp, Kv of shape (nv, m)."""
+
+    def __init__(self, Kp: np.ndarray, Kv: np.ndarray) -> None:
+        self.K = np.hstack([np.atleast_2d(Kp), np.atleast_2d(Kv)])
+
+    def __call__(self, e: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return self.K @ e
+
+
+class VelocityDamping(Feedback):
+    """u_fb = -Kv q_dot (paper section 5.3); Kv shape (nv, nv)."""
+
+    def __init__(self, Kv: np.ndarray) -> None:
+        self.K = -np.atleast_2d(Kv)
+
+    def __call__(self, e: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return self.K @ v

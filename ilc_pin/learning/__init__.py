@@ -1,0 +1,10 @@
+"""Learning laws and operators: u_ff^{i+1} = u_ff^i + sum of updates computed from trial i."""
+
+from .base import LearnerModel, Update
+from .laws import Law, Law1, Law2, LawUpdate
+from .operators import ConstantGain, Operator, Pseudoinverse, SteepestDescent
+
+__all__ = [
+    "ConstantGain", "Law", "Law1", "Law2", "LawUpdate", "LearnerModel", "Operator",
+    "Pseudoinverse", "SteepestDescent", "Update",
+]

@@ -1,0 +1,46 @@
+"""The learner's view of the system and the base class of every feedforward update."""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..outputs import OutputMap
+from ..robot import Robot
+from ..trial import Trial
+
+
+@dataclass(frozen=True)
+class LearnerModel:
+    """What the learner knows: its own model (never the plant's), the output map and dT.
+
+    robot: the learner's robot for a torque-driven plant, or None for the kinematic model
+    (18), whose input is a joint acceleration (B2 = I).
+    """
+
+    robot: Robot | None
+    output: OutputMap
+    dt: float
+    nv: int
+
+    def B2_all(self, q: np.ndarray) -> np.ndarray:
+        """Lower block of B(x) = [0; B2]: M(q_k)^-1 or I, shape (K, nv, nv)."""
+        if self.robot is None:
+            return np.broadcast_to(np.eye(self.nv), (len(q), self.nv, self.nv))
+        return np.linalg.inv(np.array([self.robot.M(qk) for qk in q]))
+
+    def GPhi_all(self, q: np.ndarray, v: np.ndarray, B2: np.ndarray | None = None) -> np.ndarray:
+        """G(x_k) Phi(x_k) with Phi = dT [0; B2], shape (K, 2m, nv)."""
+        B2 = self.B2_all(q) if B2 is None else B2
+        G = self.output.G_all(q, v)
+        return self.dt * (G[:, :, self.nv:] @ B2)
+
+
+class Update(ABC):
+    """One additive feedforward correction, computed from a finished trial."""
+
+    @abstractmethod
+    def delta(self, trial: Trial) -> np.ndarray:
+        """The change of u_ff, shape (N, nv)."""

@@ -1,0 +1,183 @@
+"""The learning loop: run a trial, measure J, stop or update the feedforward, repeat.
+
+    u_ff^0 given (default 0);  trial i -> e^i -> u_ff^{i+1} = u_ff^i + sum_j delta_j(trial i)
+
+A run is a sequence of phases (default: one "tracking" phase). A phase either runs until J
+is below tolerance or for a fixed number of updates (e.g. the paper's redundancy
+optimisation, Example 2B); then the next phase starts. Every finished trial is written to
+disk before the next starts, so `resume` continues exactly where an interrupted run was.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from . import results
+from .errors import ResultsError
+from .learning.base import Update
+from .trial import Trial, TrialRunner
+
+log = logging.getLogger(__name__)
+
+STOP_REASONS = ("converged", "max_iterations", "diverged", "no_improvement", "singular")
+
+
+@dataclass(frozen=True)
+class StopRule:
+    """When to stop. tolerance on J; max_iterations counts learning updates applied;
+    patience: stop after this many trials without relative improvement of the best J by
+    more than min_improvement (None = off); J above J_factor * J(trial 0) is divergence."""
+
+    tolerance: float = 1e-4
+    max_iterations: int = 50
+    patience: int | None = None
+    min_improvement: float = 0.0
+    J_factor: float = 1e6
+
+
+@dataclass(frozen=True)
+class Phase:
+    """A stretch of the run with its own updates: until J < tolerance (iterations None) or
+    for a fixed number of updates."""
+
+    name: str
+    updates: Sequence[Update]
+    iterations: int | None = None
+
+
+@dataclass
+class Progress:
+    """What the loop reports after each trial."""
+
+    trial: Trial
+    best_J: float
+    elapsed: float
+    phase: str
+
+
+@dataclass
+class LearningLoop:
+    """Everything needed to learn: the trial runner, the phases, the stop rule."""
+
+    runner: TrialRunner
+    phases: Sequence[Phase]
+    stop: StopRule = field(default_factory=StopRule)
+    u_ff0: np.ndarray | None = None
+    summary_extras: Callable[[list[Trial], "LearningLoop"], dict[str, Any]] | None = None
+
+    def run(self, out_dir: Path, config: dict[str, Any], resume: bool = False,
+            on_trial: Callable[[Progress], None] | None = None) -> dict[str, Any]:
+        """Learn until a stop rule fires; write every trial and the summary to out_dir.
+
+        Returns the summary dict (also in out_dir/summary.json). On KeyboardInterrupt the
+        summary says "interrupted" and the exception propagates.
+        """
+        out_dir = Path(out_dir)
+        trials = self._prepare(out_dir, config, resume)
+        start = time.perf_counter()
+        reason: str | None = None
+        if trials:
+            reason = self._decide(trials)[0]
+        try:
+            while reason is None:
+                if trials:
+                    phase, u_ff = self._next_input(trials)
+                else:
+                    phase, u_ff = self.phases[0].name, self._initial_u_ff()
+                trial = self.runner.run(len(trials), u_ff, phase)
+                results.write_trial(out_dir, trial)
+                trials.append(trial)
+                reason = self._decide(trials)[0]
+                self._write_summary(out_dir, trials, reason or "running")
+                if on_trial is not None:
+                    on_trial(Progress(trial, _best(trials), time.perf_counter() - start, phase))
+        except KeyboardInterrupt:
+            self._write_summary(out_dir, trials, "interrupted")
+            raise
+        return self._write_summary(out_dir, trials, reason)
+
+    # ---- pieces ----------------------------------------------------------------------
+    def _initial_u_ff(self) -> np.ndarray:
+        N, nv = len(self.runner.t) - 1, len(self.runner.v0)
+        return np.zeros((N, nv)) if self.u_ff0 is None else np.array(self.u_ff0, float)
+
+    def _prepare(self, out_dir: Path, config: dict[str, Any], resume: bool) -> list[Trial]:
+        existing = results.list_trials(out_dir)
+        if existing and not resume:
+            raise ResultsError(
+                f"{out_dir} already holds {len(existing)} trials; continue it with --resume "
+                "or choose another --out folder")
+        if existing:
+            stored = results.load_run(out_dir).config
+            if stored != config:
+                raise ResultsError(
+                    f"cannot resume {out_dir}: its config.yaml differs from this config; "
+                    "resume with the same config or use another --out folder")
+            log.info("resuming %s after %d finished trials", out_dir, len(existing))
+            return [results.read_trial(p) for p in existing]
+        results.write_config(out_dir, config)
+        return []
+
+    def _phase_index(self, name: str) -> int:
+        return [p.name for p in self.phases].index(name)
+
+    def _decide(self, trials: list[Trial]) -> tuple[str | None, int]:
+        """After the last trial: (stop reason or None, index of the phase to continue in)."""
+        last, rule = trials[-1], self.stop
+        p = self._phase_index(last.phase)
+        if last.diverged or not np.isfinite(last.J) or last.J > rule.J_factor * max(
+                trials[0].J, rule.tolerance):
+            return "diverged", p
+        if last.extra.get("singular") is not None and bool(np.any(last.extra["singular"])):
+            return "singular", p
+        phase = self.phases[p]
+        in_phase = sum(t.phase == phase.name for t in trials)
+        done = last.J < rule.tolerance if phase.iterations is None else in_phase >= phase.iterations
+        if done and p == len(self.phases) - 1:
+            return "converged", p
+        if done:
+            p += 1
+        if len(trials) - 1 >= rule.max_iterations:
+            return "max_iterations", p
+        if rule.patience is not None and len(trials) > rule.patience:
+            best_before = min(t.J for t in trials[: -rule.patience])
+            recent = min(t.J for t in trials[-rule.patience:])
+            if recent >= best_before * (1.0 - rule.min_improvement):
+                return "no_improvement", p
+        return None, p
+
+    def _next_input(self, trials: list[Trial]) -> tuple[str, np.ndarray]:
+        """The phase and feedforward of the next trial, from the last one."""
+        last = trials[-1]
+        phase = self.phases[self._decide(trials)[1]]
+        u_ff = last.u_ff.copy()
+        for update in phase.updates:
+            u_ff += update.delta(last)
+        return phase.name, u_ff
+
+    def _write_summary(self, out_dir: Path, trials: list[Trial], reason: str) -> dict[str, Any]:
+        summary: dict[str, Any] = {
+            "iterations": max(len(trials) - 1, 0),
+            "J": [results.finite_or_none(t.J) for t in trials],
+            "stop_reason": reason,
+            "converged": reason == "converged",
+            "best_J": results.finite_or_none(_best(trials)),
+            "best_trial": int(np.nanargmin([t.J if np.isfinite(t.J) else np.inf
+                                            for t in trials])) if trials else None,
+            "phases": [t.phase for t in trials],
+        }
+        if self.summary_extras is not None and trials:
+            summary |= self.summary_extras(trials, self)
+        results.write_json(out_dir / "summary.json", summary)
+        return summary
+
+
+def _best(trials: list[Trial]) -> float:
+    finite = [t.J for t in trials if np.isfinite(t.J)]
+    return min(finite) if finite else float("nan")

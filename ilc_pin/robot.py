@@ -1,0 +1,342 @@
+"""Robot models: a URDF path or a registry name -> a validated, immutable Pinocchio model.
+
+This is the only module (with `kinematics` helpers below) that speaks Pinocchio's camelCase
+API. Everything above it uses the paper's notation: M(q), n(q, v), J(q), J_dot(q, v).
+
+    M(q) v_dot + n(q, v) = tau,    n(q, v) = C(q, v) v + F v + g(q)        (paper eq. 1)
+
+F is the URDF joint damping (`<dynamics damping=...>`), which Pinocchio stores in
+`model.damping` but does not apply in RNEA/ABA: it is added here explicitly.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import logging
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import RobotError
+
+log = logging.getLogger(__name__)
+
+#: The repository's own robots (the paper's planar arms), by name.
+ROBOTS_DIR = Path(__file__).resolve().parent.parent / "robots"
+LOCAL_ROBOTS: dict[str, str] = {
+    "planar_2link": "planar_2link.urdf",
+    "planar_2link_m10": "planar_2link_m10.urdf",
+    "planar_3link": "planar_3link.urdf",
+}
+
+
+@dataclass(frozen=True)
+class RegistryEntry:
+    """An example-robot-data robot: URDF path below `robots/`, joints locked by default."""
+
+    urdf: str
+    locked_joints: tuple[str, ...] = ()
+    end_effector: str = ""
+
+
+#: example-robot-data arms, by name. Panda's fingers are locked: they are not part of the arm.
+REGISTRY: dict[str, RegistryEntry] = {
+    "ur3": RegistryEntry("ur_description/urdf/ur3_robot.urdf", end_effector="tool0"),
+    "ur5": RegistryEntry("ur_description/urdf/ur5_robot.urdf", end_effector="tool0"),
+    "ur5_limited": RegistryEntry(
+        "ur_description/urdf/ur5_joint_limited_robot.urdf", end_effector="tool0"
+    ),
+    "ur10": RegistryEntry("ur_description/urdf/ur10_robot.urdf", end_effector="tool0"),
+    "panda": RegistryEntry(
+        "panda_description/urdf/panda.urdf",
+        locked_joints=("panda_finger_joint1", "panda_finger_joint2"),
+        end_effector="panda_hand",
+    ),
+    "iiwa": RegistryEntry("iiwa_description/urdf/iiwa.urdf", end_effector="iiwa_link_7"),
+}
+
+
+def known_robot_names() -> list[str]:
+    """All names `load_robot` accepts besides a path."""
+    return sorted(LOCAL_ROBOTS) + sorted(REGISTRY)
+
+
+def example_robot_data_share() -> Path:
+    """The `share` folder holding `example-robot-data/robots/...` (the package is data only)."""
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError as exc:
+        raise RobotError(
+            "example-robot-data is not installed; install it with "
+            "`pip install example-robot-data` or give a URDF path instead"
+        ) from exc
+    for f in dist.files or ():
+        parts = Path(str(f)).parts
+        if "example-robot-data" in parts and parts[-1].endswith(".urdf"):
+            full = Path(str(dist.locate_file(f)))
+            index = parts.index("example-robot-data")
+            return full.parents[len(parts) - index - 1]
+    raise RobotError("example-robot-data is installed but holds no URDF files; reinstall it")
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Joint limits from the URDF, each shape (nv,): [rad], [rad/s], [N m] (or m, m/s, N)."""
+
+    q_min: np.ndarray
+    q_max: np.ndarray
+    v_max: np.ndarray
+    tau_max: np.ndarray
+
+
+@dataclass(frozen=True)
+class InertiaOverride:
+    """Change one link's inertial parameters: `scale` multiplies mass and rotational inertia
+    (density change, centre of mass kept); `mass` sets the mass the same way (scale = mass/m)."""
+
+    link: str
+    scale: float | None = None
+    mass: float | None = None
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A point mass [kg] rigidly attached to `frame` at `offset` [m] in that frame."""
+
+    frame: str
+    mass: float
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def resolve_urdf(source: str | Path, base_dir: Path | None = None) -> tuple[Path, list[Path], tuple[str, ...]]:
+    """Map a robot name or URDF path to (urdf path, package dirs, default locked joints)."""
+    text = str(source)
+    if text in LOCAL_ROBOTS:
+        return ROBOTS_DIR / LOCAL_ROBOTS[text], [ROBOTS_DIR], ()
+    if text in REGISTRY:
+        share = example_robot_data_share()
+        entry = REGISTRY[text]
+        return share / "example-robot-data" / "robots" / entry.urdf, [share], entry.locked_joints
+    path = Path(text).expanduser()
+    if not path.is_absolute() and base_dir is not None and not path.exists():
+        path = base_dir / path
+    if path.suffix.lower() != ".urdf" and not path.exists():
+        raise RobotError(
+            f"unknown robot '{text}': not a URDF path and not a known name; "
+            f"known robots: {', '.join(known_robot_names())}"
+        )
+    if not path.is_file():
+        raise RobotError(f"URDF file not found: {path}; check the path (or use one of: "
+                         f"{', '.join(known_robot_names())})")
+    return path.resolve(), [path.resolve().parent], ()
+
+
+def validate_urdf(path: Path) -> None:
+    """Parse the URDF with yourdfpy (independently of Pinocchio); raise `RobotError` naming
+    the problem when the file is not well-formed XML or not a valid URDF."""
+    import yourdfpy
+
+    try:
+        urdf = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False)
+    except Exception as exc:  # lxml / yourdfpy raise many types for malformed files
+        raise RobotError(f"malformed URDF {path}: {exc}") from exc
+    if not urdf.validate():
+        problems = "; ".join(str(e) for e in urdf._errors) or "unknown problem"
+        raise RobotError(f"invalid URDF {path}: {problems}")
+    if not urdf.robot.joints or not urdf.actuated_joints:
+        raise RobotError(f"URDF {path} has no actuated joints; an arm needs at least one")
+
+
+def _link_inertia(urdf_link: object) -> pin.Inertia:
+    """A yourdfpy link's inertial as a `pin.Inertia` expressed in the link frame."""
+    inertial = urdf_link.inertial  # type: ignore[attr-defined]
+    origin = np.eye(4) if inertial.origin is None else np.asarray(inertial.origin)
+    rot, lever = origin[:3, :3], origin[:3, 3]
+    return pin.Inertia(float(inertial.mass), lever, rot @ np.asarray(inertial.inertia) @ rot.T)
+
+
+def _add_inertia(model: pin.Model, frame_name: str, inertia: pin.Inertia, factor: float) -> None:
+    """Add `factor * inertia` (given in frame `frame_name`) to the joint that carries it."""
+    frame = model.frames[model.getFrameId(frame_name)]
+    in_joint = frame.placement.act(inertia)
+    params = model.inertias[frame.parentJoint].toDynamicParameters()
+    params = params + factor * in_joint.toDynamicParameters()
+    if params[0] <= 0.0:
+        raise RobotError(f"inertia change on '{frame_name}' leaves a non-positive mass")
+    model.inertias[frame.parentJoint] = pin.Inertia.FromDynamicParameters(params)
+
+
+class Robot:
+    """An immutable robot model with the dynamics and kinematics the learner needs.
+
+    Build it with `load_robot`. `model` is never changed after construction; a plant that
+    differs from the learner's model is a separate `Robot`.
+    """
+
+    def __init__(self, name: str, urdf_path: Path, package_dirs: Sequence[Path],
+                 model: pin.Model, locked_joints: tuple[str, ...] = ()) -> None:
+        self.name = name
+        self.urdf_path = urdf_path
+        self.package_dirs = list(package_dirs)
+        self.model = model
+        self.locked_joints = locked_joints
+        self.data = model.createData()
+
+    # ---- sizes and names -------------------------------------------------------------
+    @property
+    def nq(self) -> int:
+        return int(self.model.nq)
+
+    @property
+    def nv(self) -> int:
+        return int(self.model.nv)
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the (unlocked) joints, in the order of q."""
+        return list(self.model.names)[1:]
+
+    @property
+    def frame_names(self) -> list[str]:
+        return [f.name for f in self.model.frames]
+
+    @property
+    def damping(self) -> np.ndarray:
+        """Viscous friction coefficients F (diagonal), shape (nv,) [N m s/rad]."""
+        return np.asarray(self.model.damping, dtype=float).copy()
+
+    @cached_property
+    def limits(self) -> JointLimits:
+        m = self.model
+        return JointLimits(
+            q_min=np.asarray(m.lowerPositionLimit, float).copy(),
+            q_max=np.asarray(m.upperPositionLimit, float).copy(),
+            v_max=np.asarray(m.velocityLimit, float).copy(),
+            tau_max=np.asarray(m.effortLimit, float).copy(),
+        )
+
+    def frame_id(self, frame: str) -> int:
+        """Index of a frame; `RobotError` listing the frames if it does not exist."""
+        if not self.model.existFrame(frame):
+            raise RobotError(
+                f"frame '{frame}' not in robot '{self.name}'; frames: {', '.join(self.frame_names)}"
+            )
+        return int(self.model.getFrameId(frame))
+
+    def neutral(self) -> np.ndarray:
+        return np.asarray(pin.neutral(self.model), float)
+
+    # ---- dynamics (paper eq. 1) ------------------------------------------------------
+    def M(self, q: np.ndarray) -> np.ndarray:
+        """Joint-space inertia matrix M(q) by CRBA, shape (nv, nv) [kg m^2]."""
+        mass = pin.crba(self.model, self.data, q)
+        return np.triu(mass) + np.triu(mass, 1).T
+
+    def n(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """n(q, v) = C(q, v) v + F v + g(q) by RNEA plus URDF damping, shape (nv,) [N m]."""
+        zero = np.zeros(self.nv)
+        return pin.rnea(self.model, self.data, q, v, zero) + self.model.damping * v
+
+    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """v_dot = M^-1 (tau - n(q, v)) by ABA with friction, shape (nv,) [rad/s^2]."""
+        return pin.aba(self.model, self.data, q, v, tau - self.model.damping * v)
+
+    # ---- kinematics ------------------------------------------------------------------
+    def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """World position of `frame`, shape (3,) [m]."""
+        fid = self.frame_id(frame)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[fid].translation.copy()
+
+    def jacobian(self, q: np.ndarray, frame: str) -> np.ndarray:
+        """Frame Jacobian, world-aligned at the frame origin, shape (6, nv): rows [v; omega]."""
+        fid = self.frame_id(frame)
+        return pin.computeFrameJacobian(self.model, self.data, q, fid, pin.LOCAL_WORLD_ALIGNED)
+
+    def jacobian_dot(self, q: np.ndarray, v: np.ndarray, frame: str) -> np.ndarray:
+        """Time derivative of `jacobian` along velocity v, shape (6, nv)."""
+        fid = self.frame_id(frame)
+        pin.computeJointJacobiansTimeVariation(self.model, self.data, q, v)
+        pin.updateFramePlacements(self.model, self.data)
+        return pin.getFrameJacobianTimeVariation(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
+
+    def visual_model(self) -> pin.GeometryModel:
+        """Visual geometry (meshes or primitives) for this model, locked joints removed."""
+        full = pin.buildModelFromUrdf(str(self.urdf_path))
+        geom = pin.buildGeomFromUrdf(full, str(self.urdf_path), pin.GeometryType.VISUAL,
+                                     package_dirs=[str(p) for p in self.package_dirs])
+        if self.locked_joints:
+            ids = [full.getJointId(j) for j in self.locked_joints]
+            _, geom = pin.buildReducedModel(full, geom, ids, pin.neutral(full))
+        return geom
+
+
+def load_robot(
+    source: str | Path,
+    *,
+    base_dir: Path | None = None,
+    gravity: Sequence[float] | None = (0.0, 0.0, -9.81),
+    locked_joints: Sequence[str] | None = None,
+    inertia_overrides: Sequence[InertiaOverride] = (),
+    payloads: Sequence[Payload] = (),
+    damping: Mapping[str, float] | None = None,
+) -> Robot:
+    """Load a robot by name (`known_robot_names()`) or URDF path.
+
+    The URDF is validated by yourdfpy first, so a malformed file gives a clear `RobotError`.
+    `gravity` is the world gravity vector [m/s^2] (None or zeros: no gravity).
+    `locked_joints` default to the registry entry's (Panda: the fingers).
+    `damping` replaces the URDF viscous friction of named joints [N m s/rad].
+    """
+    urdf_path, package_dirs, default_locked = resolve_urdf(source, base_dir)
+    validate_urdf(urdf_path)
+    try:
+        model = pin.buildModelFromUrdf(str(urdf_path))
+    except Exception as exc:
+        raise RobotError(f"Pinocchio cannot build a model from {urdf_path}: {exc}") from exc
+    locked = tuple(default_locked if locked_joints is None else locked_joints)
+    if locked:
+        unknown = [j for j in locked if not model.existJointName(j)]
+        if unknown:
+            raise RobotError(f"locked joints {unknown} not in '{source}'; joints: "
+                             f"{', '.join(list(model.names)[1:])}")
+        ids = [model.getJointId(j) for j in locked]
+        model = pin.buildReducedModel(model, ids, pin.neutral(model))
+    model.gravity.linear[:] = np.zeros(3) if gravity is None else np.asarray(gravity, float)
+    robot_name = str(source) if str(source) in known_robot_names() else urdf_path.stem
+    robot = Robot(robot_name, urdf_path, package_dirs, model, locked)
+    _apply_changes(robot, inertia_overrides, payloads, damping or {})
+    robot.data = model.createData()
+    return robot
+
+
+def _apply_changes(robot: Robot, overrides: Sequence[InertiaOverride],
+                   payloads: Sequence[Payload], damping: Mapping[str, float]) -> None:
+    """Apply inertial overrides, payloads and damping changes while the model is built."""
+    model = robot.model
+    if overrides:
+        import yourdfpy
+
+        urdf = yourdfpy.URDF.load(str(robot.urdf_path), build_scene_graph=False,
+                                  load_meshes=False)
+        for o in overrides:
+            link = urdf.link_map.get(o.link)
+            if link is None or link.inertial is None:
+                links = [name for name, lk in urdf.link_map.items() if lk.inertial is not None]
+                raise RobotError(f"inertia override: link '{o.link}' has no inertial in "
+                                 f"'{robot.name}'; links with inertia: {', '.join(links)}")
+            scale = o.scale if o.scale is not None else (o.mass or 0.0) / link.inertial.mass
+            _add_inertia(model, o.link, _link_inertia(link), scale - 1.0)
+    for p in payloads:
+        robot.frame_id(p.frame)
+        _add_inertia(model, p.frame, pin.Inertia(p.mass, np.asarray(p.offset, float),
+                                                 np.eye(3) * 1e-9), 1.0)
+    for joint, value in damping.items():
+        if not model.existJointName(joint):
+            raise RobotError(f"damping: joint '{joint}' not in '{robot.name}'; joints: "
+                             f"{', '.join(robot.joint_names)}")
+        model.damping[model.joints[model.getJointId(joint)].idx_v] = value

@@ -1,0 +1,128 @@
+"""One trial: simulate the plant over [0, T] with u = u_ff + u_fb and record everything.
+
+Time grid t_k = k dT, k = 0..N. States and outputs have N + 1 samples, inputs N (u_k is held
+over [t_k, t_{k+1})). Tracking error e = r - y, shape (N + 1, 2 m); its position part is e1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .feedback import Feedback, NoFeedback
+from .outputs import OutputMap
+from .plant import Plant
+
+#: How many samples pass between two divergence checks inside a trial.
+CHECK_EVERY = 16
+
+
+@dataclass(frozen=True)
+class Trial:
+    """The record of one trial (time-major arrays).
+
+    t: (N+1,) [s]; q: (N+1, nq) [rad]; v: (N+1, nv) [rad/s]; u_ff, u_fb, u: (N, nv) [N m]
+    (u is the applied input after saturation); y, r, e: (N+1, 2m) with e = r - y;
+    J = (1/T) integral of ||e1||^2 dt (trapezoid rule); diverged: the state left its bounds
+    or became non-finite, and samples after that are NaN. `extra` holds named per-sample
+    series added by outputs (e.g. manipulability, shape (N+1,)).
+    """
+
+    index: int
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    u_ff: np.ndarray
+    u_fb: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    r: np.ndarray
+    e: np.ndarray
+    J: float
+    diverged: bool = False
+    extra: dict[str, np.ndarray] = field(default_factory=dict)
+    phase: str = "tracking"
+
+    @property
+    def N(self) -> int:
+        return len(self.u_ff)
+
+    @property
+    def m(self) -> int:
+        return self.e.shape[1] // 2
+
+
+def tracking_cost(t: np.ndarray, e: np.ndarray) -> float:
+    """J = (1/T) * integral_0^T ||e1(t)||^2 dt by the trapezoid rule; e shape (N+1, 2m)."""
+    m = e.shape[1] // 2
+    sq = np.sum(e[:, :m] ** 2, axis=1)
+    T = t[-1] - t[0]
+    return float(np.sum(0.5 * (sq[1:] + sq[:-1]) * np.diff(t)) / T)
+
+
+@dataclass(frozen=True)
+class TrialRunner:
+    """Everything fixed across trials: plant, output map, feedback, reference, x0, limits.
+
+    r: reference samples, shape (N+1, 2m); u_limit: |u_i| <= u_limit[i] or None;
+    state_limit: |q|, |v| above this (or non-finite) counts as divergence.
+    """
+
+    plant: Plant
+    output: OutputMap
+    feedback: Feedback
+    t: np.ndarray
+    r: np.ndarray
+    q0: np.ndarray
+    v0: np.ndarray
+    u_limit: np.ndarray | None = None
+    state_limit: float = 1e3
+
+    def run(self, index: int, u_ff: np.ndarray, phase: str = "tracking") -> Trial:
+        """Simulate one trial with feedforward u_ff, shape (N, nv); returns its record."""
+        N = len(self.t) - 1
+        q = np.full((N + 1, len(self.q0)), np.nan)
+        v = np.full((N + 1, len(self.v0)), np.nan)
+        u_fb = np.zeros_like(u_ff)
+        u_all = np.zeros_like(u_ff)
+        with np.errstate(all="ignore"):
+            diverged = self._simulate(u_ff, q, v, u_fb, u_all)
+            y = self.output.measure_all(np.nan_to_num(q), np.nan_to_num(v))
+            y[np.isnan(q).any(axis=1)] = np.nan
+            e = self.r - y
+            J = tracking_cost(self.t, e) if not diverged else float("nan")
+        if not diverged and not np.isfinite(J):
+            diverged = True
+        return Trial(index, self.t, q, v, u_ff.copy(), u_fb, u_all, y, self.r, e, J,
+                     diverged, self.output.extras(q, v) if hasattr(self.output, "extras")
+                     else {}, phase)
+
+    def _simulate(self, u_ff: np.ndarray, q: np.ndarray, v: np.ndarray, u_fb: np.ndarray,
+                  u_all: np.ndarray) -> bool:
+        """The per-sample loop; fills q, v, u_fb, u in place; returns True on divergence."""
+        step, measure, fb, r = self.plant.step, self.output.measure, self.feedback, self.r
+        lim = self.u_limit
+        no_feedback = isinstance(fb, NoFeedback)
+        qk, vk = self.q0.copy(), self.v0.copy()
+        q[0], v[0] = qk, vk
+        for k in range(len(u_ff)):
+            if no_feedback:
+                u = u_ff[k]
+            else:
+                ufb = fb(r[k] - measure(qk, vk), vk)
+                u_fb[k] = ufb
+                u = u_ff[k] + ufb
+            if lim is not None:
+                u = np.minimum(np.maximum(u, -lim), lim)
+            u_all[k] = u
+            qk, vk = step(qk, vk, u)
+            q[k + 1] = qk
+            v[k + 1] = vk
+            if k % CHECK_EVERY == 0 and not (np.abs(vk).max() < self.state_limit
+                                             and np.abs(qk).max() < self.state_limit):
+                q[k + 1:] = np.nan
+                v[k + 1:] = np.nan
+                return True
+        return not (np.isfinite(q[-1]).all() and np.isfinite(v[-1]).all()
+                    and np.abs(v).max() < self.state_limit)
