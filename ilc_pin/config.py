@@ -313,7 +313,9 @@ def _describe(err: dict[str, Any]) -> str:
         return f"missing required key '{path}'"
     if err["type"] in ("finite_number",):
         return f"'{path}' must be a finite number, got {err.get('input')!r}"
-    return f"'{path}': {err['msg']} (got {err.get('input')!r})"
+    got = err.get("input")
+    shown = f" (got {got!r})" if not isinstance(got, (dict, list)) else ""
+    return f"'{path}': {err['msg']}{shown}"
 
 
 def parse_config(data: Any, base_dir: Path | None = None, source: str = "config") -> Config:
@@ -349,7 +351,8 @@ def _absolute(path: str, base_dir: Path) -> str:
 
 
 def _absolute_robot(robot: RobotCfg, base_dir: Path) -> RobotCfg:
-    if robot.source in known_robot_names():
+    looks_like_path = robot.source.lower().endswith(".urdf") or "/" in robot.source
+    if robot.source in known_robot_names() or not looks_like_path:
         return robot
     return robot.model_copy(update={"source": _absolute(robot.source, base_dir)})
 

@@ -138,12 +138,27 @@ def resolve_urdf(source: str | Path, base_dir: Path | None = None) -> tuple[Path
 def validate_urdf(path: Path) -> None:
     """Parse the URDF with yourdfpy (independently of Pinocchio); raise `RobotError` naming
     the problem when the file is not well-formed XML or not a valid URDF."""
+    import xml.etree.ElementTree as ET
+
     import yourdfpy
 
+    try:  # yourdfpy falls back silently on broken XML: check well-formedness first
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise RobotError(f"malformed URDF {path}: not well-formed XML: {exc}; fix the file "
+                         "(an unclosed tag or a stray character)") from exc
+    if root.tag != "robot":
+        raise RobotError(f"malformed URDF {path}: the root element is <{root.tag}>, "
+                         "expected <robot>")
+    quiet = logging.getLogger("yourdfpy")
+    level = quiet.level
+    quiet.setLevel(logging.CRITICAL)
     try:
         urdf = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False)
-    except Exception as exc:  # lxml / yourdfpy raise many types for malformed files
-        raise RobotError(f"malformed URDF {path}: {exc}") from exc
+    except Exception as exc:  # yourdfpy raises many types for invalid files
+        raise RobotError(f"invalid URDF {path}: {exc}") from exc
+    finally:
+        quiet.setLevel(level)
     if not urdf.validate():
         problems = "; ".join(str(e) for e in urdf._errors) or "unknown problem"
         raise RobotError(f"invalid URDF {path}: {problems}")
