@@ -71,7 +71,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from .reproduce import reproduce
 
-    configs = sorted(Path(args.configs).glob("*.yaml"))
+    configs = sorted(Path(args.configs).glob("*.yaml")) + sorted(Path(args.configs).glob("*/*.yaml"))
     if not configs:
         raise IlcError(f"no *.yaml configs in {args.configs}")
     start = time.perf_counter()
