@@ -1,0 +1,130 @@
+"""The command line: progress, results, help, and one-paragraph errors with exit code 2."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from conftest import PAPER, paper_config
+from ilc_pin.cli import main
+
+
+def cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "ilc_pin", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_run_prints_one_line_per_iteration_and_writes_the_results(tmp_path, capsys) -> None:
+    out = tmp_path / "run"
+    assert main(["run", str(PAPER / "ex1b_law1a_law2b.yaml"), "--out", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    summary = json.loads((out / "summary.json").read_text())
+    progress = [ln for ln in lines if ln.startswith("iter")]
+    assert len(progress) == len(summary["J"])
+    assert "J =" in progress[0] and "best =" in progress[0] and " s" in progress[0]
+    assert lines[-1].startswith("converged after")
+    assert (out / "config.yaml").is_file() and (out / "trials" / "trial_0000.npz").is_file()
+
+
+def test_quiet_prints_only_the_final_line(tmp_path, capsys) -> None:
+    assert main(["run", str(PAPER / "ex1b_feedback_only.yaml"), "--out", str(tmp_path / "r"),
+                 "--quiet"]) == 0
+    assert len(capsys.readouterr().out.strip().splitlines()) == 1
+
+
+def test_the_default_output_folder_is_runs_slash_name(tmp_path) -> None:
+    assert cli("run", PAPER / "ex1b_feedback_only.yaml", "--quiet", cwd=tmp_path).returncode == 0
+    assert (tmp_path / "runs" / "ex1b_feedback_only" / "summary.json").is_file()
+
+
+@pytest.mark.parametrize("command", [[], ["run"], ["reproduce"]])
+def test_help_is_useful(command) -> None:
+    result = cli(*command, "--help")
+    assert result.returncode == 0 and "usage: ilc-pin" in result.stdout
+    assert len(result.stdout) > 300
+
+
+def bad_configs(tmp_path):
+    broken = tmp_path / "broken.urdf"
+    broken.write_text("<robot name='x'><link name='a'></robot")
+    base = paper_config("ex1b_law2b")
+    cases = {}
+    def case(name, **robot_or_sections):
+        data = yaml.safe_load(yaml.safe_dump(base))
+        for k, v in robot_or_sections.items():
+            section, _, key = k.partition("__")
+            if key:
+                data[section][key] = v
+            else:
+                data[section] = v
+        cases[name] = data
+    case("missing urdf", robot__source=str(tmp_path / "gone.urdf"))
+    case("malformed urdf", robot__source=str(broken))
+    case("unknown robot", robot__source="ur55")
+    case("misspelt key", feedback={"type": "pd", "Kp": 10.0, "Kvv": 50.0})
+    case("wrong shape", feedback={"type": "pd", "Kp": [10.0, 10.0, 10.0], "Kv": 50.0})
+    case("negative dt", time={"dt": -0.005, "T": 0.5})
+    case("T not multiple", time={"dt": 0.005, "T": 0.503})
+    case("non-finite", reference={"type": "circle", "amplitude": float("nan"),
+                                  "omega": 6.28, "start": [1.0, -1.0]})
+    return cases
+
+
+EXPECTED = {"missing urdf": "not found", "malformed urdf": "malformed URDF",
+            "unknown robot": "known robots:", "misspelt key": "unknown key 'Kvv'",
+            "wrong shape": "'feedback.Kp'", "negative dt": "'time.dt'",
+            "T not multiple": "not a multiple", "non-finite": "finite number"}
+
+
+def test_bad_input_gives_exit_code_2_and_a_one_paragraph_error(tmp_path) -> None:
+    for name, data in bad_configs(tmp_path).items():
+        path = tmp_path / f"{name.replace(' ', '_')}.yaml"
+        path.write_text(yaml.safe_dump(data))
+        result = cli("run", path, "--out", tmp_path / "out")
+        assert result.returncode == 2, name
+        assert "Traceback" not in result.stderr, name
+        assert result.stderr.startswith("error: ") and EXPECTED[name] in result.stderr, name
+        assert "\n\n" not in result.stderr.strip(), name
+        assert not (tmp_path / "out" / "trials").exists(), name
+
+
+def test_debug_shows_the_traceback(tmp_path) -> None:
+    data = paper_config("ex1b_law2b", time={"dt": -0.005, "T": 0.5})
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(data))
+    result = cli("--debug", "run", path)
+    assert result.returncode != 0 and "Traceback" in result.stderr
+
+
+def test_an_unknown_frame_lists_the_frames(tmp_path) -> None:
+    from ilc_pin.robot import load_robot
+    from ilc_pin.errors import RobotError
+
+    with pytest.raises(RobotError, match="frames: .*tool0"):
+        load_robot("ur5").frame_id("tool9")
+
+
+def test_a_missing_config_file_is_exit_code_2(tmp_path) -> None:
+    result = cli("run", tmp_path / "nope.yaml")
+    assert result.returncode == 2 and "config file not found" in result.stderr
+
+
+def test_a_diverging_run_reports_diverged_and_keeps_trials(tmp_path) -> None:
+    result = cli("run", PAPER / "ex1b_law2a.yaml", "--out", tmp_path / "d", "--quiet")
+    assert result.returncode == 0 and result.stdout.startswith("diverged")
+    assert len(list((tmp_path / "d" / "trials").glob("*.npz"))) >= 2
+
+
+def test_reproduce_writes_the_table_with_every_paper_row(tmp_path) -> None:
+    result = cli("reproduce", "--out", tmp_path / "rep")
+    assert result.returncode == 0, result.stderr
+    table = (tmp_path / "rep" / "table.md").read_text()
+    for name in ("ex1a_law1a", "ex1b_feedback_only", "ex1b_law1a", "ex1b_law1a_const_inertia",
+                 "ex1b_law2a", "ex1b_law2b", "ex1b_law2c", "ex1b_law1a_law2b",
+                 "ex1c_step_law2b", "ex1b_law2b_m10"):
+        assert f"`{name}`" in table
+    assert "[1/" in result.stdout

@@ -1,0 +1,122 @@
+"""The model layer (ilc_pin.robot) against closed forms, URDF parsers and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import yourdfpy
+
+import planar_closed_form as cf
+from ilc_pin.errors import RobotError
+from ilc_pin.robot import InertiaOverride, Payload, known_robot_names, load_robot
+
+RNG = np.random.default_rng(7)
+STATES = [(RNG.uniform(-np.pi, np.pi, 2), RNG.uniform(-3, 3, 2), RNG.uniform(-40, 40, 2))
+          for _ in range(20)]
+
+
+@pytest.mark.parametrize(("name", "mass"), [("planar_2link", 2.0), ("planar_2link_m10", 10.0)])
+@pytest.mark.parametrize("g", [0.0, 9.81])
+def test_M_n_and_forward_dynamics_match_the_closed_form_planar_2link(name, mass, g) -> None:
+    robot = load_robot(name, gravity=(0.0, -g, 0.0))
+    for q, v, tau in STATES:
+        np.testing.assert_allclose(robot.M(q), cf.mass_matrix(q, [mass] * 2, [1, 1]), atol=1e-9)
+        np.testing.assert_allclose(robot.n(q, v),
+                                   cf.nonlinear_effects(q, v, [mass] * 2, [1, 1], 1.0, g),
+                                   atol=1e-9)
+        np.testing.assert_allclose(robot.forward_dynamics(q, v, tau),
+                                   cf.forward_dynamics(q, v, tau, [mass] * 2, [1, 1], 1.0, g),
+                                   atol=1e-9)
+
+
+def test_forward_dynamics_inverts_M_and_n() -> None:
+    robot = load_robot("panda")
+    q, v, tau = robot.neutral() + 0.3, np.full(7, 0.5), np.arange(7.0)
+    a = robot.forward_dynamics(q, v, tau)
+    np.testing.assert_allclose(robot.M(q) @ a + robot.n(q, v), tau, atol=1e-9)
+
+
+def test_a_mass_override_turns_the_2kg_arm_into_the_10kg_arm() -> None:
+    overridden = load_robot("planar_2link", inertia_overrides=[
+        InertiaOverride("link1", mass=10.0), InertiaOverride("link2", scale=5.0)])
+    reference = load_robot("planar_2link_m10")
+    for q, v, _ in STATES:
+        np.testing.assert_allclose(overridden.M(q), reference.M(q), atol=1e-12)
+        np.testing.assert_allclose(overridden.n(q, v), reference.n(q, v), atol=1e-12)
+
+
+def test_overrides_build_a_new_model_and_leave_others_untouched() -> None:
+    plain = load_robot("planar_2link")
+    heavy = load_robot("planar_2link", payloads=[Payload("ee", 1.0)], damping={"joint1": 3.0})
+    q = np.array([0.3, -0.2])
+    assert heavy.model is not plain.model
+    np.testing.assert_allclose(plain.M(q), cf.mass_matrix(q, [2, 2], [1, 1]), atol=1e-12)
+    assert heavy.M(q)[0, 0] > plain.M(q)[0, 0] + 0.9  # a 1 kg point mass near 2 m reach
+    assert heavy.damping.tolist() == [3.0, 1.0]
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda", "planar_2link", "planar_3link"])
+def test_yourdfpy_and_pinocchio_agree_on_joints_and_limits(name: str) -> None:
+    robot = load_robot(name)
+    urdf = yourdfpy.URDF.load(str(robot.urdf_path), build_scene_graph=False, load_meshes=False)
+    names = [j for j in urdf.actuated_joint_names if j not in robot.locked_joints]
+    assert robot.joint_names == names
+    joints = [urdf.joint_map[j] for j in names]
+    lim = robot.limits
+    np.testing.assert_allclose(lim.q_min, [j.limit.lower for j in joints])
+    np.testing.assert_allclose(lim.q_max, [j.limit.upper for j in joints])
+    np.testing.assert_allclose(lim.v_max, [j.limit.velocity for j in joints])
+    np.testing.assert_allclose(lim.tau_max, [j.limit.effort for j in joints])
+    damping = [float(j.dynamics.damping) if j.dynamics is not None and j.dynamics.damping
+               else 0.0 for j in joints]
+    np.testing.assert_allclose(robot.damping, damping)
+
+
+def test_panda_loads_by_name_with_its_fingers_locked() -> None:
+    robot = load_robot("panda")
+    assert robot.nv == 7 and "panda_finger_joint1" not in robot.joint_names
+
+
+def test_frame_jacobian_derivative_matches_a_finite_difference() -> None:
+    robot = load_robot("ur5")
+    q, v, h = robot.neutral() + 0.4, np.linspace(-1, 1, 6), 1e-6
+    fd = (robot.jacobian(q + h * v, "tool0") - robot.jacobian(q - h * v, "tool0")) / (2 * h)
+    np.testing.assert_allclose(robot.jacobian_dot(q, v, "tool0"), fd, atol=1e-7)
+
+
+def test_an_unknown_robot_name_lists_the_known_ones() -> None:
+    with pytest.raises(RobotError, match="known robots: .*panda.*ur5"):
+        load_robot("ur55")
+    assert {"ur5", "panda", "planar_2link"} <= set(known_robot_names())
+
+
+def test_a_missing_urdf_is_named(tmp_path) -> None:
+    with pytest.raises(RobotError, match="not found: .*nothere.urdf"):
+        load_robot(tmp_path / "nothere.urdf")
+
+
+def test_a_malformed_urdf_is_a_clear_error(tmp_path) -> None:
+    path = tmp_path / "broken.urdf"
+    path.write_text('<robot name="x"><link name="a"></robot')
+    with pytest.raises(RobotError, match="malformed URDF .*not well-formed XML"):
+        load_robot(path)
+
+
+def test_an_invalid_urdf_names_the_problem(tmp_path) -> None:
+    path = tmp_path / "nolimit.urdf"
+    path.write_text('<robot name="x"><link name="a"/><link name="b"/>'
+                    '<joint name="j" type="revolute"><parent link="a"/><child link="b"/>'
+                    '<axis xyz="0 0 1"/></joint></robot>')
+    with pytest.raises(RobotError, match="invalid URDF .*limit"):
+        load_robot(path)
+
+
+def test_an_unknown_frame_lists_the_frames() -> None:
+    robot = load_robot("planar_2link")
+    with pytest.raises(RobotError, match="frame 'tool' not in .*frames: .*ee"):
+        robot.jacobian(np.zeros(2), "tool")
+
+
+def test_an_override_on_an_unknown_link_lists_links_with_inertia() -> None:
+    with pytest.raises(RobotError, match="link 'link9' .*link1, link2"):
+        load_robot("planar_2link", inertia_overrides=[InertiaOverride("link9", scale=2.0)])
