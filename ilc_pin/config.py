@@ -128,24 +128,30 @@ class InitialStateCfg(Strict):
 
 
 class OutputCfg(Strict):
-    """joint: y = [q; q_dot]; task: y = [p; p_dot] of `frame`, p the chosen world axes."""
+    """joint: y = [q; q_dot]; task: y = [p; p_dot] of `frame`, p the chosen world axes.
+    singular_threshold: a trial whose manipulability falls below this fraction of w(q0)
+    stops the run with "singular" (0 turns the check off)."""
 
     type: Literal["joint", "task"] = "joint"
     frame: str | None = None
     axes: list[Literal["x", "y", "z"]] = ["x", "y"]
     jacobian: Literal["full", "simplified"] = "full"
+    singular_threshold: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.15
 
 
 class FeedbackCfg(Strict):
-    """none; pd: u_fb = Kp e1 + Kv e2; velocity_damping: u_fb = -Kv q_dot."""
+    """none; pd: u_fb = Kp e1 + Kv e2; velocity_damping: u_fb = -Kv q_dot;
+    task_pd (task-space outputs): u_fb = J^T (Kp e1 + Kv e2) - Kd q_dot."""
 
-    type: Literal["none", "pd", "velocity_damping"] = "none"
+    type: Literal["none", "pd", "velocity_damping", "task_pd"] = "none"
     Kp: Gain | None = None
     Kv: Gain | None = None
+    Kd: Gain | None = None
 
     @model_validator(mode="after")
     def _gains(self) -> "FeedbackCfg":
-        need = {"none": (), "pd": ("Kp", "Kv"), "velocity_damping": ("Kv",)}[self.type]
+        need = {"none": (), "pd": ("Kp", "Kv"), "velocity_damping": ("Kv",),
+                "task_pd": ("Kp", "Kv")}[self.type]
         for name in need:
             if getattr(self, name) is None:
                 raise ValueError(f"feedback type '{self.type}' needs '{name}'")
@@ -191,12 +197,29 @@ class UpdateCfg(Strict):
         return self
 
 
+class RedundancyCfg(Strict):
+    """Gradient projection (eq. 16): u_k += alpha P_k grad w(q_{k+1}); `criteria` maps
+    manipulability / joint_limits to their weights in w (maximised)."""
+
+    alpha: PositiveFloat
+    criteria: dict[Literal["manipulability", "joint_limits"], PositiveFloat] = {
+        "manipulability": 1.0}
+
+    @model_validator(mode="after")
+    def _some(self) -> "RedundancyCfg":
+        if not self.criteria:
+            raise ValueError("'criteria' is empty: give manipulability and/or joint_limits")
+        return self
+
+
 class PhaseCfg(Strict):
-    """A phase of the run: `iterations` updates (or, if omitted, until J < tolerance)."""
+    """A phase of the run: `iterations` updates (or, if omitted, until J < tolerance).
+    updates default to learning.updates; redundancy adds a gradient-projection term."""
 
     name: str
     updates: list[UpdateCfg] | None = None
     iterations: PositiveInt | None = None
+    redundancy: RedundancyCfg | None = None
 
 
 class LearningCfg(Strict):
@@ -205,6 +228,7 @@ class LearningCfg(Strict):
 
     updates: list[UpdateCfg] = []
     law1_boundary: Literal["one_sided", "repeat"] = "one_sided"
+    redundancy: RedundancyCfg | None = None
     phases: list[PhaseCfg] | None = None
     initial_u_ff: str | None = None
 

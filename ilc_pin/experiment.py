@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from .config import Config, Gain, RobotCfg, UpdateCfg
+from .config import Config, Gain, RedundancyCfg, RobotCfg, UpdateCfg
 from .errors import ConfigError
-from .feedback import PD, Feedback, NoFeedback, VelocityDamping
+from .feedback import PD, Feedback, NoFeedback, TaskPD, VelocityDamping
 from .learning import (ConstantGain, LawUpdate, LearnerModel, Pseudoinverse,
                        SteepestDescent)
 from .learning.base import Update
@@ -100,10 +100,17 @@ def build_reference(cfg: Config, start: np.ndarray, m: int) -> Reference:
     return Cosine(start, vector(ref.amplitude, m, "reference.amplitude"), ref.omega)
 
 
-def build_feedback(cfg: Config, nv: int, m: int) -> Feedback:
-    fb = cfg.feedback
+def build_feedback(cfg: Config, nv: int, output: OutputMap) -> Feedback:
+    fb, m = cfg.feedback, output.m
     if fb.type == "none":
         return NoFeedback(nv)
+    if fb.type == "task_pd":
+        if cfg.output.type != "task":
+            raise ConfigError("feedback type 'task_pd' needs a task-space output "
+                              "(output.type: task); use 'pd' in joint space")
+        Kd = np.zeros((nv, nv)) if fb.Kd is None else gain_matrix(fb.Kd, nv, nv, "feedback.Kd")
+        return TaskPD(output, gain_matrix(fb.Kp, m, m, "feedback.Kp"),
+                      gain_matrix(fb.Kv, m, m, "feedback.Kv"), Kd)
     if fb.type == "pd":
         return PD(gain_matrix(fb.Kp, nv, m, "feedback.Kp"), gain_matrix(fb.Kv, nv, m, "feedback.Kv"))
     return VelocityDamping(gain_matrix(fb.Kv, nv, nv, "feedback.Kv"))
@@ -126,10 +133,28 @@ def build_update(u: UpdateCfg, path: str, learner: LearnerModel, boundary: str) 
     return LawUpdate(law, op)
 
 
+def build_redundancy(r: RedundancyCfg, path: str, learner: LearnerModel) -> Update:
+    """The gradient-projection term of eq. 16 (task-space outputs of redundant arms only)."""
+    from .learning.redundancy import GradientProjection, build_criterion
+    from .task import TaskOutput
+
+    output = learner.output
+    if not isinstance(output, TaskOutput):
+        raise ConfigError(f"'{path}': redundancy resolution needs a task-space output "
+                          "(output.type: task)")
+    if learner.nv <= output.m:
+        raise ConfigError(f"'{path}': the arm is not redundant: {learner.nv} joints for "
+                          f"{output.m} task coordinates leave no null space to optimise in; "
+                          "remove 'redundancy' or track fewer task axes")
+    return GradientProjection(learner, build_criterion(r.criteria, output), r.alpha)
+
+
 def build_phases(cfg: Config, learner: LearnerModel) -> list[Phase]:
     lc = cfg.learning
     base = [build_update(u, f"learning.updates[{i}]", learner, lc.law1_boundary)
             for i, u in enumerate(lc.updates)]
+    if lc.redundancy is not None:
+        base.append(build_redundancy(lc.redundancy, "learning.redundancy", learner))
     if not lc.phases:
         return [Phase("tracking", base)]
     phases = []
@@ -137,6 +162,9 @@ def build_phases(cfg: Config, learner: LearnerModel) -> list[Phase]:
         ups = base if p.updates is None else [
             build_update(u, f"learning.phases[{j}].updates[{i}]", learner, lc.law1_boundary)
             for i, u in enumerate(p.updates)]
+        if p.redundancy is not None:
+            ups = list(ups) + [build_redundancy(p.redundancy, f"learning.phases[{j}].redundancy",
+                                                learner)]
         phases.append(Phase(p.name, ups, p.iterations))
     names = [p.name for p in phases]
     if len(set(names)) != len(names):
@@ -192,6 +220,11 @@ def build_experiment(cfg: Config) -> Experiment:
     reference = build_reference(cfg, start, output.m)
     t = np.arange(cfg.time.N + 1) * cfg.time.dt
     r = reference.sample(t)
+    if cfg.output.type == "task":
+        from .task import check_workspace
+
+        check_workspace(output, r)  # type: ignore[arg-type]
+        output.set_start(q0)  # type: ignore[attr-defined]
     if cfg.output.type == "joint" and not np.allclose(r[0, :nv], q0):
         raise ConfigError(f"'initial_state.q0' {q0.tolist()} differs from the reference start "
                           f"{r[0, :nv].tolist()}; omit one of them")
@@ -199,7 +232,7 @@ def build_experiment(cfg: Config) -> Experiment:
           if cfg.initial_state.velocity == "on_reference" else np.zeros(nv))
     plant = build_plant(cfg, nv)
     learner = LearnerModel(robot if cfg.plant.type == "torque" else None, output, cfg.time.dt, nv)
-    feedback = build_feedback(cfg, nv, output.m)
+    feedback = build_feedback(cfg, nv, output)
     runner = TrialRunner(plant, output, feedback, t, r, q0, v0, u_limit(cfg, robot),
                          cfg.stop.state_limit)
     s = cfg.stop

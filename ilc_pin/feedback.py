@@ -48,3 +48,17 @@ class VelocityDamping(Feedback):
 
     def __call__(self, e: np.ndarray, v: np.ndarray) -> np.ndarray:
         return self.K @ v
+
+
+class TaskPD(Feedback):
+    """u_fb = J(q)^T (Kp e1 + Kv e2) - Kd q_dot for task-space outputs; Kp, Kv (m, m),
+    Kd (nv, nv) damps the null-space motion of a redundant arm. J is the one the output
+    map computed for this sample (`output.last_J`), so it costs no extra kinematics."""
+
+    def __init__(self, output: object, Kp: np.ndarray, Kv: np.ndarray, Kd: np.ndarray) -> None:
+        self.output = output
+        self.K = np.hstack([np.atleast_2d(Kp), np.atleast_2d(Kv)])
+        self.Kd = np.atleast_2d(Kd)
+
+    def __call__(self, e: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return self.output.last_J.T @ (self.K @ e) - self.Kd @ v  # type: ignore[attr-defined]

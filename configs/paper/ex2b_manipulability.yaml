@@ -1,0 +1,38 @@
+# Example 2B: starting from the 2.b solution of Example 2A, the gradient-projection law
+# (16) maximises the manipulability w = sqrt(det(J J^T)) for 25 iterations with alpha = 5,
+# then tracking is re-learned. Read as in paper-reading note 8: gradient of w with respect
+# to q, projected into the null space of G Phi, sign + (maximise).
+# As ex2a_law2b otherwise: the planar 3-link arm's end effector learns a circle (17) of radius 0.25 m,
+# three times in T = 3 s. Kinematic model (18) with velocity damping D = 10 (the damped
+# case), u a joint acceleration; simplified output Jacobian G = [[J, 0], [0, J]]; law 2.b.
+# The paper does not give L (reading note 7). A sweep over Lv in {5, 10, 20, 40} and
+# Lp/Lv in {1, 5, 10} (README, "Example 2") converges for Lv <= 10 with Lp = Lv and
+# diverges for Lv >= 20; we use the fastest, L = [10 I, 10 I] acting on G^+ e.
+name: ex2b_manipulability
+description: Paper Example 2B, learn the circle (2.b), maximise manipulability by gradient projection for 25 iterations, re-learn.
+robot:
+  source: planar_3link
+  gravity: [0.0, 0.0, 0.0]
+plant: {type: kinematic, damping: 10.0}
+time: {dt: 0.02, T: 3.0}
+reference:
+  type: circle              # r1(0) defaults to the end-effector position at q0
+  amplitude: 0.25
+  omega: 6.283185307179586
+initial_state:
+  q0: [1.0471975511965976, -2.0943951023931953, 2.0943951023931953]   # [pi/3, -2pi/3, 2pi/3]
+  velocity: on_reference    # q_dot(0) = J^+ r2(0) (paper-reading notes 2 and 7)
+output: {type: task, frame: ee, axes: [x, y], jacobian: simplified}
+learning:
+  updates:
+    - {law: 2, operator: b, Lp: 10.0, Lv: 10.0}
+  phases:
+    - {name: tracking}                 # until J < tolerance
+    - name: optimise
+      iterations: 25
+      redundancy: {alpha: 5.0, criteria: {manipulability: 1.0}}
+    - {name: retrack}                  # until J < tolerance again
+stop: {tolerance: 1.0e-4, max_iterations: 100}
+paper: {example: "2A", row: "Gradient projection, manipulability", J_over_1e4: null, iterations: null,
+        manipulability_before: 1.66, manipulability_after: 2.10,
+        reading: "start on the reference"}

@@ -1,0 +1,24 @@
+# Example 2A: the planar 3-link arm's end effector learns a circle (17) of radius 0.25 m,
+# three times in T = 3 s. Kinematic model (18) with velocity damping D = 10 (the damped
+# case), u a joint acceleration; simplified output Jacobian G = [[J, 0], [0, J]]; law 1.a.
+name: ex2a_undamped_law1a
+description: Paper Example 2A, damped kinematic 3-link arm, task-space circle, law 1.a.
+robot:
+  source: planar_3link
+  gravity: [0.0, 0.0, 0.0]
+plant: {type: kinematic, damping: 0.0}   # undamped model (18)
+time: {dt: 0.02, T: 3.0}
+reference:
+  type: circle              # r1(0) defaults to the end-effector position at q0
+  amplitude: 0.25
+  omega: 6.283185307179586
+initial_state:
+  q0: [1.0471975511965976, -2.0943951023931953, 2.0943951023931953]   # [pi/3, -2pi/3, 2pi/3]
+  velocity: on_reference    # q_dot(0) = J^+ r2(0) (paper-reading notes 2 and 7)
+output: {type: task, frame: ee, axes: [x, y], jacobian: simplified}
+learning:
+  updates:
+    - {law: 1, operator: a}
+stop: {tolerance: 1.0e-4, max_iterations: 50}
+paper: {example: "2A", row: "Law 1, Op. a, undamped (singular)", J_over_1e4: null, iterations: null,
+        reading: "start on the reference"}
