@@ -75,7 +75,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if not configs:
         raise IlcError(f"no *.yaml configs in {args.configs}")
     start = time.perf_counter()
-    table = reproduce(configs, Path(args.out), echo=None if args.quiet else print)
+    table = reproduce(configs, Path(args.out), echo=None if args.quiet else print,
+                      run_figures=args.run_figures)
     print(f"wrote {table} ({len(configs)} runs, {time.perf_counter() - start:.1f} s)")
     return 0
 
@@ -106,6 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/reproduce", help="output folder (default: %(default)s)")
     p.add_argument("--configs", default=str(PAPER_CONFIGS),
                    help="folder of configs to run (default: the paper's)")
+    p.add_argument("--run-figures", action="store_true",
+                   help="also write every run's own figures into the report (slower)")
     p.add_argument("--quiet", action="store_true", help="print only the final line")
     p.set_defaults(func=cmd_reproduce)
 

@@ -35,8 +35,10 @@ HEADER = ("| Ex. | Row | Config | Paper J/1e-4 | Our J/1e-4 | Paper iter. | Our 
           "Reading |\n|" + "---|" * 12)
 
 
-def reproduce(configs: list[Path], out: Path, echo: Callable[[str], None] | None = print) -> Path:
-    """Run each config into out/<name>/ and write out/table.md; returns the table's path."""
+def reproduce(configs: list[Path], out: Path, echo: Callable[[str], None] | None = print,
+              run_figures: bool = False) -> Path:
+    """Run each config into out/<name>/ and write out/table.md with one J comparison figure
+    per paper example (and every run's own figures with run_figures); returns its path."""
     from .cli import run_config
 
     out.mkdir(parents=True, exist_ok=True)
@@ -65,5 +67,5 @@ def reproduce(configs: list[Path], out: Path, echo: Callable[[str], None] | None
             + "\n")
     from .plots.report import report_section  # matplotlib loads only here
 
-    table.write_text(text + report_section(out, run_dirs, echo))
+    table.write_text(text + report_section(out, run_dirs, echo, run_figures))
     return table

@@ -331,7 +331,8 @@ def test_reproduce_appends_one_comparison_per_paper_example_with_working_links(
     for name in ("ex1b_law2b", "ex1b_feedback_only", "ex1c_step_law2b"):
         shutil.copy(PAPER / f"{name}.yaml", configs)
     lines: list[str] = []
-    table = reproduce(sorted(configs.glob("*.yaml")), tmp_path / "out", echo=lines.append)
+    table = reproduce(sorted(configs.glob("*.yaml")), tmp_path / "out", echo=lines.append,
+                      run_figures=True)
     text = table.read_text()
     assert "### Example 1B" in text and "### Example 1C" in text
     links = [line.split("](")[1].rstrip(")") for line in text.splitlines()

@@ -32,9 +32,9 @@ def _link(path: Path, base: Path, alt: str) -> str:
 
 
 def report_section(out: Path, run_dirs: Sequence[Path],
-                   echo: Callable[[str], None] | None = None) -> str:
-    """Write the figures of every run and one comparison per example; return markdown
-    linking them relative to `out` (where table.md lives)."""
+                   echo: Callable[[str], None] | None = None, run_figures: bool = False) -> str:
+    """Write one comparison per example (and, with run_figures, every run's figures);
+    return markdown linking them relative to `out` (where table.md lives)."""
     runs = [load_run(d) for d in run_dirs if any((Path(d) / "trials").glob("trial_*.npz"))]
     lines, done = ["", "## Figures", ""], 0
     for example, members in group_by_example(runs).items():
@@ -42,8 +42,10 @@ def report_section(out: Path, run_dirs: Sequence[Path],
         slug = re.sub(r"[^A-Za-z0-9_-]+", "_", example) or "other"
         compare = compare_runs(members, out / "figures" / f"compare_{slug}.png",
                                f"{heading}: tracking cost J per iteration")[0]
-        lines += [f"### {heading}", "", _link(compare, out, f"J per iteration, {heading}"), "",
-                  "<details><summary>Figures of each run</summary>", ""]
+        lines += [f"### {heading}", "", _link(compare, out, f"J per iteration, {heading}"), ""]
+        if not run_figures:
+            continue
+        lines += ["<details><summary>Figures of each run</summary>", ""]
         for run in members:
             done += 1
             if echo:
