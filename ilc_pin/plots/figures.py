@@ -139,7 +139,9 @@ def draw_manipulability(s: S.ManipulabilitySeries, name: str) -> Figure:
     fig, axes = new_figure(1, title=f"{name}: manipulability w = sqrt(det(J Jᵀ))")
     ax = axes[0, 0]
     for w, label, integral, style in zip(s.w, s.labels, s.integral, ("--", "-")):
-        ax.plot(s.t, w, linestyle=style, label=f"{label}: ∫w dt = {integral:.3g} {s.unit} s")
+        mean = integral / (s.t[-1] - s.t[0])  # the paper's reported measure (note 8)
+        ax.plot(s.t, w, linestyle=style,
+                label=f"{label}: (1/T)∫w dt = {mean:.3g} {s.unit} (∫w dt = {integral:.3g} {s.unit} s)")
     ax.set_xlabel("t [s]")
     ax.set_ylabel(f"w [{s.unit}]")
     _legend_below(fig, ax)
