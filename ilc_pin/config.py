@@ -141,12 +141,14 @@ class OutputCfg(Strict):
 
 class FeedbackCfg(Strict):
     """none; pd: u_fb = Kp e1 + Kv e2; velocity_damping: u_fb = -Kv q_dot;
-    task_pd (task-space outputs): u_fb = J^T (Kp e1 + Kv e2) - Kd q_dot."""
+    task_pd (task-space outputs): u_fb = J^T (Kp e1 + Kv e2) - Kd q_dot + N Kn (q0 - q),
+    N the null-space projector of J (Kn: posture stiffness of a redundant arm)."""
 
     type: Literal["none", "pd", "velocity_damping", "task_pd"] = "none"
     Kp: Gain | None = None
     Kv: Gain | None = None
     Kd: Gain | None = None
+    Kn: Gain | None = None
 
     @model_validator(mode="after")
     def _gains(self) -> "FeedbackCfg":

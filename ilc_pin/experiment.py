@@ -100,7 +100,7 @@ def build_reference(cfg: Config, start: np.ndarray, m: int) -> Reference:
     return Cosine(start, vector(ref.amplitude, m, "reference.amplitude"), ref.omega)
 
 
-def build_feedback(cfg: Config, nv: int, output: OutputMap) -> Feedback:
+def build_feedback(cfg: Config, nv: int, output: OutputMap, q0: np.ndarray) -> Feedback:
     fb, m = cfg.feedback, output.m
     if fb.type == "none":
         return NoFeedback(nv)
@@ -109,8 +109,11 @@ def build_feedback(cfg: Config, nv: int, output: OutputMap) -> Feedback:
             raise ConfigError("feedback type 'task_pd' needs a task-space output "
                               "(output.type: task); use 'pd' in joint space")
         Kd = np.zeros((nv, nv)) if fb.Kd is None else gain_matrix(fb.Kd, nv, nv, "feedback.Kd")
+        Kn = None if fb.Kn is None else gain_matrix(fb.Kn, nv, nv, "feedback.Kn")
         return TaskPD(output, gain_matrix(fb.Kp, m, m, "feedback.Kp"),
-                      gain_matrix(fb.Kv, m, m, "feedback.Kv"), Kd)
+                      gain_matrix(fb.Kv, m, m, "feedback.Kv"), Kd, Kn, q0.copy())
+    if fb.Kd is not None or fb.Kn is not None:
+        raise ConfigError(f"'feedback': Kd and Kn belong to type 'task_pd', not '{fb.type}'")
     if fb.type == "pd":
         return PD(gain_matrix(fb.Kp, nv, m, "feedback.Kp"), gain_matrix(fb.Kv, nv, m, "feedback.Kv"))
     return VelocityDamping(gain_matrix(fb.Kv, nv, nv, "feedback.Kv"))
@@ -232,7 +235,7 @@ def build_experiment(cfg: Config) -> Experiment:
           if cfg.initial_state.velocity == "on_reference" else np.zeros(nv))
     plant = build_plant(cfg, nv)
     learner = LearnerModel(robot if cfg.plant.type == "torque" else None, output, cfg.time.dt, nv)
-    feedback = build_feedback(cfg, nv, output)
+    feedback = build_feedback(cfg, nv, output, q0)
     runner = TrialRunner(plant, output, feedback, t, r, q0, v0, u_limit(cfg, robot),
                          cfg.stop.state_limit)
     s = cfg.stop

@@ -51,14 +51,28 @@ class VelocityDamping(Feedback):
 
 
 class TaskPD(Feedback):
-    """u_fb = J(q)^T (Kp e1 + Kv e2) - Kd q_dot for task-space outputs; Kp, Kv (m, m),
-    Kd (nv, nv) damps the null-space motion of a redundant arm. J is the one the output
-    map computed for this sample (`output.last_J`), so it costs no extra kinematics."""
+    """Task-space PD for task outputs:
 
-    def __init__(self, output: object, Kp: np.ndarray, Kv: np.ndarray, Kd: np.ndarray) -> None:
+        u_fb = J^T (Kp e1 + Kv e2) - Kd q_dot + N Kn (q_posture - q),  N = I - J^T (J J^T)^-1 J
+
+    Kp, Kv (m, m); Kd (nv, nv) joint damping; Kn (nv, nv) a posture stiffness acting only in
+    the null space of J, which keeps a redundant arm from drifting (e.g. sagging under
+    gravity) while it tracks. J and q are those the output map used for this sample
+    (`output.last_J`, `output.last_q`), so the law costs no extra kinematics.
+    """
+
+    def __init__(self, output: object, Kp: np.ndarray, Kv: np.ndarray, Kd: np.ndarray,
+                 Kn: np.ndarray | None = None, q_posture: np.ndarray | None = None) -> None:
         self.output = output
         self.K = np.hstack([np.atleast_2d(Kp), np.atleast_2d(Kv)])
         self.Kd = np.atleast_2d(Kd)
+        self.Kn = None if Kn is None or not np.any(Kn) else np.atleast_2d(Kn)
+        self.q_posture = q_posture
 
     def __call__(self, e: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return self.output.last_J.T @ (self.K @ e) - self.Kd @ v  # type: ignore[attr-defined]
+        J = self.output.last_J  # type: ignore[attr-defined]
+        u = J.T @ (self.K @ e) - self.Kd @ v
+        if self.Kn is not None:
+            posture = self.Kn @ (self.q_posture - self.output.last_q)  # type: ignore[attr-defined]
+            u += posture - J.T @ np.linalg.solve(J @ J.T, J @ posture)
+        return u

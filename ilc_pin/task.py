@@ -54,6 +54,7 @@ class TaskOutput(OutputMap):
         self._model = robot.model
         self._data = robot.model.createData()
         self.last_J = np.zeros((self.m, self.nv))
+        self.last_q = np.zeros(robot.nq)
         self.w0 = 1.0  # manipulability at q0, set by `set_start`
 
     def set_start(self, q0: np.ndarray) -> None:
@@ -84,7 +85,7 @@ class TaskOutput(OutputMap):
     # ---- OutputMap -------------------------------------------------------------------
     def measure(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         p, J = self.position_jacobian(q)
-        self.last_J = J
+        self.last_J, self.last_q = J, q
         return np.concatenate((p, J @ v))
 
     def G_all(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
