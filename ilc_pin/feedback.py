@@ -19,6 +19,11 @@ class Feedback(ABC):
         """u_fb for output error e, shape (2 m,), and joint velocity v, shape (nv,);
         returns shape (nv,)."""
 
+    def linear(self) -> tuple[np.ndarray, str] | None:
+        """(K, on) when u_fb = K e (on == "e") or u_fb = K v (on == "v"); None for a law
+        of another form. Lets a compiled loop evaluate the law without calling it."""
+        return None
+
 
 class NoFeedback(Feedback):
     """u_fb = 0 (paper Example 1A: pure feedforward)."""
@@ -28,6 +33,9 @@ class NoFeedback(Feedback):
 
     def __call__(self, e: np.ndarray, v: np.ndarray) -> np.ndarray:
         return self._zero
+
+    def linear(self) -> tuple[np.ndarray, str]:
+        return np.zeros((len(self._zero), len(self._zero))), "v"
 
 
 class PD(Feedback):
@@ -39,6 +47,9 @@ class PD(Feedback):
     def __call__(self, e: np.ndarray, v: np.ndarray) -> np.ndarray:
         return self.K @ e
 
+    def linear(self) -> tuple[np.ndarray, str]:
+        return self.K, "e"
+
 
 class VelocityDamping(Feedback):
     """u_fb = -Kv q_dot (paper section 5.3); Kv shape (nv, nv)."""
@@ -48,3 +59,6 @@ class VelocityDamping(Feedback):
 
     def __call__(self, e: np.ndarray, v: np.ndarray) -> np.ndarray:
         return self.K @ v
+
+    def linear(self) -> tuple[np.ndarray, str]:
+        return self.K, "v"
