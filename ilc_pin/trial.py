@@ -10,9 +10,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import fast
 from .feedback import Feedback, NoFeedback
-from .outputs import OutputMap
-from .plant import Plant
+from .outputs import JointOutput, OutputMap
+from .plant import Plant, TorquePlant
 
 #: How many samples pass between two divergence checks inside a trial.
 CHECK_EVERY = 16
@@ -66,7 +67,9 @@ class TrialRunner:
     """Everything fixed across trials: plant, output map, feedback, reference, x0, limits.
 
     r: reference samples, shape (N+1, 2m); u_limit: |u_i| <= u_limit[i] or None;
-    state_limit: |q|, |v| above this (or non-finite) counts as divergence.
+    state_limit: |q|, |v| above this (or non-finite) counts as divergence. use_fast: run
+    the compiled loop (`ilc_pin.fast`) when it applies and is available; False (or the
+    environment variable ILC_PIN_FAST=0) forces the Python loop, the reference.
     """
 
     plant: Plant
@@ -78,6 +81,7 @@ class TrialRunner:
     v0: np.ndarray
     u_limit: np.ndarray | None = None
     state_limit: float = 1e3
+    use_fast: bool = True
 
     def run(self, index: int, u_ff: np.ndarray, phase: str = "tracking") -> Trial:
         """Simulate one trial with feedforward u_ff, shape (N, nv); returns its record."""
@@ -101,6 +105,9 @@ class TrialRunner:
     def _simulate(self, u_ff: np.ndarray, q: np.ndarray, v: np.ndarray, u_fb: np.ndarray,
                   u_all: np.ndarray) -> bool:
         """The per-sample loop; fills q, v, u_fb, u in place; returns True on divergence."""
+        law = self._linear_law()
+        if law is not None and fast.available():
+            return self._simulate_fast(*law, u_ff, q, v, u_fb, u_all)
         step, measure, fb, r = self.plant.step, self.output.measure, self.feedback, self.r
         lim = self.u_limit
         no_feedback = isinstance(fb, NoFeedback)
@@ -126,3 +133,33 @@ class TrialRunner:
                 return True
         return not (np.isfinite(q[-1]).all() and np.isfinite(v[-1]).all()
                     and np.abs(v).max() < self.state_limit)
+
+    def _linear_law(self) -> tuple[np.ndarray, str] | None:
+        """The feedback's (K, on) when the compiled loop applies: a torque plant with
+        nq == nv and u_fb = K v, or u_fb = K e with e = r - [q; v] (joint output)."""
+        if not (self.use_fast and fast.enabled() and isinstance(self.plant, TorquePlant)
+                and self.plant.robot.nq == self.plant.robot.nv):
+            return None
+        law = self.feedback.linear()
+        if law is None or (law[1] == "e" and not isinstance(self.output, JointOutput)):
+            return None
+        return law
+
+    def _simulate_fast(self, K: np.ndarray, on: str, u_ff: np.ndarray, q: np.ndarray,
+                       v: np.ndarray, u_fb: np.ndarray, u_all: np.ndarray) -> bool:
+        """`_simulate` by the compiled loop, with u = c - K_x [q; v]; same outputs and
+        divergence rule. u_fb is re-evaluated from the states by the law's own formula."""
+        if on == "e":
+            K_x, c = K, u_ff + self.r[:-1] @ K.T
+        else:
+            K_x, c = np.hstack([np.zeros_like(K), -K]), u_ff
+        plant = self.plant
+        assert isinstance(plant, TorquePlant)  # checked by _linear_law
+        out = fast.rollout(plant.robot.model, self.q0, self.v0, c, K_x, plant.robot.damping,
+                           self.u_limit, plant.dt, self.state_limit, CHECK_EVERY)
+        q[:], v[:], u_all[:] = out.q, out.v, out.u
+        if not isinstance(self.feedback, NoFeedback):
+            n = out.steps
+            signal = self.r[:n] - np.hstack([q[:n], v[:n]]) if on == "e" else v[:n]
+            u_fb[:n] = signal @ K.T
+        return out.diverged
