@@ -2,8 +2,9 @@
 
 For the paper's 2-link arm (N = 100) and Panda at 1 kHz over 2 s (N = 2000), prints the
 time of one learning iteration and its ratio to 4 N bare `pin.aba` calls (the ABA work of
-one RK4 trial) timed in the same run on the same model. Target: ratio <= 2.0 on Panda.
-Also times `ilc-pin reproduce` of Example 1 (target: under 15 s).
+one RK4 trial) timed in the same run on the same model, for both trial loops: the compiled
+one (`ilc_pin.fast`, built first if needed) and the Python reference loop. Target: ratio
+<= 2.0 on Panda. Also times `ilc-pin reproduce` of Example 1 (target: under 15 s).
 
     python benchmarks/iteration_speed.py [--repeats 5]
 """
@@ -11,6 +12,7 @@ Also times `ilc-pin reproduce` of Example 1 (target: under 15 s).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import shutil
 import subprocess
 import sys
@@ -21,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ilc_pin import build_experiment, load_config
+from ilc_pin import build_experiment, fast, load_config
 
 ROOT = Path(__file__).resolve().parent.parent
 CASES = {"planar 2-link, N = 100": ROOT / "configs/paper/ex1b_law2b.yaml",
@@ -38,10 +40,10 @@ def bare_aba_time(model: pin.Model, q: np.ndarray, v: np.ndarray, N: int) -> flo
     return time.perf_counter() - start
 
 
-def iteration_time(config: Path, repeats: int) -> tuple[float, float, int]:
+def iteration_time(config: Path, repeats: int, use_fast: bool) -> tuple[float, float, int]:
     """(median seconds per learning iteration, median bare-ABA seconds, N)."""
     exp = build_experiment(load_config(config))
-    runner, loop = exp.runner, exp.loop
+    runner, loop = dataclasses.replace(exp.runner, use_fast=use_fast), exp.loop
     N = len(runner.t) - 1
     u_ff = np.zeros((N, exp.robot.nv))
     iters, bare = [], []
@@ -69,10 +71,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args()
-    print(f"{'case':34s} {'N':>5s} {'iteration [ms]':>15s} {'4N aba [ms]':>12s} {'ratio':>6s}")
+    loops = {"python": False}
+    if fast.available():
+        loops = {"fast": True, "python": False}
+    else:
+        print("compiled loop unavailable (see the log): timing the Python loop only")
+    print(f"{'case':34s} {'loop':>6s} {'N':>5s} {'iteration [ms]':>15s} {'4N aba [ms]':>12s} "
+          f"{'ratio':>6s}")
     for name, config in CASES.items():
-        it, bare, N = iteration_time(config, args.repeats)
-        print(f"{name:34s} {N:5d} {1e3 * it:15.2f} {1e3 * bare:12.2f} {it / bare:6.2f}")
+        for loop_name, use_fast in loops.items():
+            it, bare, N = iteration_time(config, args.repeats, use_fast)
+            print(f"{name:34s} {loop_name:>6s} {N:5d} {1e3 * it:15.2f} {1e3 * bare:12.2f} "
+                  f"{it / bare:6.2f}")
     print(f"ilc-pin reproduce (all configs in configs/paper/): {reproduce_time():.1f} s")
 
 
