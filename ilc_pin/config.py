@@ -166,11 +166,20 @@ class SaturationCfg(Strict):
     limit: Union[Literal["urdf"], PositiveFloat, list[PositiveFloat]]
 
 
+class InertiaScaledCfg(Strict):
+    """Operator b's constant gain from the learner's model at q0:
+    L = (beta / dT) [ratio M(q0), M(q0)] (ratio in 1/s), i.e. a fraction beta of the
+    inverse-dynamics (Newton) step on the velocity error, plus ratio times it on position."""
+
+    beta: PositiveFloat
+    ratio: NonNegativeFloat
+
+
 class UpdateCfg(Strict):
     """One learning update: law 1 or 2 with operator a, b or c.
 
-    a: damping (damped pseudoinverse), constant_inertia; b: L (nv x 2m) or Lp and Lv;
-    c: Q (2m x 2m).
+    a: damping (damped pseudoinverse), constant_inertia; b: L (nv x 2nv), or Lp and Lv,
+    or inertia_scaled; c: Q (2m x 2m).
     """
 
     law: Literal[1, 2]
@@ -181,16 +190,21 @@ class UpdateCfg(Strict):
     Lp: Gain | None = None
     Lv: Gain | None = None
     Q: Gain | None = None
+    inertia_scaled: InertiaScaledCfg | None = None
 
     @model_validator(mode="after")
     def _operator_fields(self) -> "UpdateCfg":
-        if self.operator == "b" and self.L is None and (self.Lp is None or self.Lv is None):
-            raise ValueError("operator 'b' needs 'L' (a matrix) or both 'Lp' and 'Lv'")
-        if self.operator == "b" and self.L is not None and (self.Lp or self.Lv) is not None:
-            raise ValueError("operator 'b': give either 'L' or 'Lp' and 'Lv', not both")
+        if self.operator == "b":
+            forms = [self.L is not None, self.Lp is not None or self.Lv is not None,
+                     self.inertia_scaled is not None]
+            if sum(forms) != 1:
+                raise ValueError("operator 'b' needs exactly one of: 'L' (a matrix), "
+                                 "'Lp' and 'Lv', or 'inertia_scaled'")
+            if forms[1] and (self.Lp is None or self.Lv is None):
+                raise ValueError("operator 'b' needs both 'Lp' and 'Lv'")
         if self.operator == "c" and self.Q is None:
             raise ValueError("operator 'c' needs 'Q'")
-        allowed = {"a": {"constant_inertia", "damping"}, "b": {"L", "Lp", "Lv", "damping"},
+        allowed = {"a": {"constant_inertia", "damping"}, "b": {"L", "Lp", "Lv", "inertia_scaled", "damping"},
                    "c": {"Q"}}[self.operator]
         extra = {k for k in self.model_fields_set - {"law", "operator"} if k not in allowed}
         if extra:

@@ -119,7 +119,8 @@ def build_feedback(cfg: Config, nv: int, output: OutputMap, q0: np.ndarray) -> F
     return VelocityDamping(gain_matrix(fb.Kv, nv, nv, "feedback.Kv"))
 
 
-def build_update(u: UpdateCfg, path: str, learner: LearnerModel, boundary: str) -> Update:
+def build_update(u: UpdateCfg, path: str, learner: LearnerModel, boundary: str,
+                 q0: np.ndarray) -> Update:
     nv, ny = learner.nv, learner.output.ny
     law = Law1(boundary) if u.law == 1 else Law2()
     if u.operator == "a":
@@ -127,6 +128,11 @@ def build_update(u: UpdateCfg, path: str, learner: LearnerModel, boundary: str) 
     elif u.operator == "b":
         if u.L is not None:
             L = gain_matrix(u.L, nv, 2 * nv, f"{path}.L")
+        elif u.inertia_scaled is not None:
+            M0 = learner.B2_all(q0[None])[0]
+            M0 = np.linalg.inv(M0)  # B2 = M^-1 (or I for the kinematic model)
+            s = u.inertia_scaled
+            L = (s.beta / learner.dt) * np.hstack([s.ratio * M0, M0])
         else:
             L = np.hstack([gain_matrix(u.Lp, nv, nv, f"{path}.Lp"),
                            gain_matrix(u.Lv, nv, nv, f"{path}.Lv")])
@@ -152,9 +158,9 @@ def build_redundancy(r: RedundancyCfg, path: str, learner: LearnerModel) -> Upda
     return GradientProjection(learner, build_criterion(r.criteria, output), r.alpha)
 
 
-def build_phases(cfg: Config, learner: LearnerModel) -> list[Phase]:
+def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray) -> list[Phase]:
     lc = cfg.learning
-    base = [build_update(u, f"learning.updates[{i}]", learner, lc.law1_boundary)
+    base = [build_update(u, f"learning.updates[{i}]", learner, lc.law1_boundary, q0)
             for i, u in enumerate(lc.updates)]
     if lc.redundancy is not None:
         base.append(build_redundancy(lc.redundancy, "learning.redundancy", learner))
@@ -163,7 +169,7 @@ def build_phases(cfg: Config, learner: LearnerModel) -> list[Phase]:
     phases = []
     for j, p in enumerate(lc.phases):
         ups = base if p.updates is None else [
-            build_update(u, f"learning.phases[{j}].updates[{i}]", learner, lc.law1_boundary)
+            build_update(u, f"learning.phases[{j}].updates[{i}]", learner, lc.law1_boundary, q0)
             for i, u in enumerate(p.updates)]
         if p.redundancy is not None:
             ups = list(ups) + [build_redundancy(p.redundancy, f"learning.phases[{j}].redundancy",
@@ -239,7 +245,7 @@ def build_experiment(cfg: Config) -> Experiment:
     runner = TrialRunner(plant, output, feedback, t, r, q0, v0, u_limit(cfg, robot),
                          cfg.stop.state_limit)
     s = cfg.stop
-    loop = LearningLoop(runner, build_phases(cfg, learner),
+    loop = LearningLoop(runner, build_phases(cfg, learner, q0),
                         StopRule(s.tolerance, s.max_iterations, s.patience, s.min_improvement,
                                  s.J_factor),
                         initial_u_ff(cfg, cfg.time.N, nv),
