@@ -206,7 +206,10 @@ class UpdateCfg(Strict):
             raise ValueError("operator 'c' needs 'Q'")
         allowed = {"a": {"constant_inertia", "damping"}, "b": {"L", "Lp", "Lv", "inertia_scaled", "damping"},
                    "c": {"Q"}}[self.operator]
-        extra = {k for k in self.model_fields_set - {"law", "operator"} if k not in allowed}
+        # fields of other operators are errors unless left at their defaults (a resolved
+        # config lists every field, and must load again)
+        extra = {k for k in self.model_fields_set - {"law", "operator"} if k not in allowed
+                 and getattr(self, k) != type(self).model_fields[k].default}
         if extra:
             raise ValueError(f"operator '{self.operator}' does not use {sorted(extra)}; "
                              f"it takes {sorted(allowed)}")

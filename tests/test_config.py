@@ -113,3 +113,11 @@ def test_relative_urdf_paths_are_resolved_against_the_config_file(tmp_path) -> N
     cfg = load_config(tmp_path / "c.yaml")
     assert cfg.robot.source == str(tmp_path / "arm.urdf")
     assert build_experiment(cfg).robot.nv == 2
+
+
+@pytest.mark.parametrize("path", sorted(PAPER.glob("**/*.yaml")) + sorted(
+    PAPER.parent.glob("*.yaml")), ids=lambda p: p.stem)
+def test_a_resolved_config_loads_again_to_the_same_config(path) -> None:
+    cfg = load_config(path)
+    again = parse_config(cfg.resolved())
+    assert again == cfg
