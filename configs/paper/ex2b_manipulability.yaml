@@ -33,6 +33,6 @@ learning:
       redundancy: {alpha: 5.0, criteria: {manipulability: 1.0}}
     - {name: retrack}                  # until J < tolerance again
 stop: {tolerance: 1.0e-4, max_iterations: 100}
-paper: {example: "2A", row: "Gradient projection, manipulability", J_over_1e4: null, iterations: null,
+paper: {example: "2B", row: "Gradient projection, manipulability", J_over_1e4: null, iterations: null,
         manipulability_before: 1.66, manipulability_after: 2.10,
         reading: "start on the reference"}
