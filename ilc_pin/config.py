@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import types
 import typing
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
@@ -266,6 +267,10 @@ def _fields_at(loc: tuple[Any, ...]) -> tuple[str, list[str]]:
     node: Any = Config
     path: list[Any] = []
     for part in loc:
+        tagged = _tagged_member(node, part)
+        if tagged is not None:  # a discriminated union's tag, e.g. 'circle' or law 1
+            node = tagged
+            continue
         node = _unwrap(node, part)
         if isinstance(part, str) and isinstance(node, type) and issubclass(node, BaseModel) \
                 and part in node.model_fields:
@@ -280,13 +285,30 @@ def _fields_at(loc: tuple[Any, ...]) -> tuple[str, list[str]]:
     return _format_loc(tuple(path)), keys
 
 
+_UNIONS = (Union, types.UnionType)
+
+
+def _tagged_member(node: Any, tag: Any) -> Any:
+    """The member of a discriminated union (on `type` or `law`) whose tag is `tag`, or None."""
+    if typing.get_origin(node) is Annotated:
+        node = typing.get_args(node)[0]
+    if typing.get_origin(node) not in _UNIONS:
+        return None
+    for member in typing.get_args(node):
+        if isinstance(member, type) and issubclass(member, BaseModel) and any(
+                key in member.model_fields and tag in typing.get_args(
+                    member.model_fields[key].annotation) for key in ("type", "law")):
+            return member
+    return None
+
+
 def _unwrap(node: Any, tag: Any) -> Any:
     """Strip Optional/Annotated/list; pick the union member matching a discriminator tag."""
     for _ in range(5):
         origin = typing.get_origin(node)
         if origin is Annotated:
             node = typing.get_args(node)[0]
-        elif origin is Union or str(origin) == "types.UnionType":
+        elif origin in _UNIONS:
             members = [a for a in typing.get_args(node) if a is not type(None)]
             models = [a for a in members if isinstance(a, type) and issubclass(a, BaseModel)]
             match = [a for a in models if "type" in a.model_fields
