@@ -12,7 +12,15 @@ class ConfigError(IlcError):
 
 
 class RobotError(IlcError):
-    """A robot cannot be loaded: missing or malformed URDF, unknown name, unknown frame."""
+    """A robot cannot be loaded: missing or malformed URDF, unknown name, unknown frame.
+
+    field: where in a robot config section the bad value is (e.g. "payloads[0].frame"),
+    if it came from one; the experiment builder turns it into a ConfigError with the path.
+    """
+
+    def __init__(self, message: str, field: str | None = None) -> None:
+        super().__init__(message)
+        self.field = field
 
 
 class ResultsError(IlcError):

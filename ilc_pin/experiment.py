@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from .config import Config, Gain, RobotCfg, UpdateCfg
-from .errors import ConfigError
+from .errors import ConfigError, RobotError
 from .feedback import PD, Feedback, NoFeedback, VelocityDamping
 from .learning import (ConstantGain, LawUpdate, LearnerModel, Pseudoinverse,
                        SteepestDescent)
@@ -47,13 +47,18 @@ def vector(value: list[float] | None, n: int, path: str) -> np.ndarray:
     return a
 
 
-def build_robot(cfg: RobotCfg) -> Robot:
-    """A fresh Robot (own pin.Model) from a robot section."""
-    return load_robot(
-        cfg.source, gravity=cfg.gravity, locked_joints=cfg.locked_joints,
-        inertia_overrides=[InertiaOverride(i.link, i.scale, i.mass) for i in cfg.inertia],
-        payloads=[Payload(p.frame, p.mass, p.offset) for p in cfg.payloads],
-        damping=cfg.damping)
+def build_robot(cfg: RobotCfg, path: str = "robot") -> Robot:
+    """A fresh Robot (own pin.Model) from a robot section at config path `path`."""
+    try:
+        return load_robot(
+            cfg.source, gravity=cfg.gravity, locked_joints=cfg.locked_joints,
+            inertia_overrides=[InertiaOverride(i.link, i.scale, i.mass) for i in cfg.inertia],
+            payloads=[Payload(p.frame, p.mass, p.offset) for p in cfg.payloads],
+            damping=cfg.damping)
+    except RobotError as exc:
+        if exc.field is None:
+            raise
+        raise ConfigError(f"'{path}.{exc.field}': {exc}") from None
 
 
 @dataclass
@@ -150,7 +155,8 @@ def build_plant(cfg: Config, nv: int) -> Plant:
         if np.count_nonzero(D - np.diag(np.diag(D))):
             raise ConfigError("'plant.damping': the kinematic plant takes a diagonal D")
         return KinematicPlant(nv, cfg.time.dt, np.diag(D))
-    plant_robot = build_robot(cfg.plant.robot or cfg.robot)  # its own model, never shared
+    plant_robot = build_robot(cfg.plant.robot or cfg.robot,  # its own model, never shared
+                              "plant.robot" if cfg.plant.robot else "robot")
     if plant_robot.nv != nv:
         raise ConfigError(f"'plant.robot' has {plant_robot.nv} joints but the learner's robot "
                           f"has {nv}; they must match")

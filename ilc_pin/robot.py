@@ -323,20 +323,23 @@ def _apply_changes(robot: Robot, overrides: Sequence[InertiaOverride],
 
         urdf = yourdfpy.URDF.load(str(robot.urdf_path), build_scene_graph=False,
                                   load_meshes=False)
-        for o in overrides:
+        for i, o in enumerate(overrides):
             link = urdf.link_map.get(o.link)
             if link is None or link.inertial is None:
                 links = [name for name, lk in urdf.link_map.items() if lk.inertial is not None]
                 raise RobotError(f"inertia override: link '{o.link}' has no inertial in "
-                                 f"'{robot.name}'; links with inertia: {', '.join(links)}")
+                                 f"'{robot.name}'; links with inertia: {', '.join(links)}",
+                                 f"inertia[{i}].link")
             scale = o.scale if o.scale is not None else (o.mass or 0.0) / link.inertial.mass
             _add_inertia(model, o.link, _link_inertia(link), scale - 1.0)
-    for p in payloads:
-        robot.frame_id(p.frame)
+    for i, p in enumerate(payloads):
+        if not model.existFrame(p.frame):
+            raise RobotError(f"payload frame '{p.frame}' not in robot '{robot.name}'; "
+                             f"frames: {', '.join(robot.frame_names)}", f"payloads[{i}].frame")
         _add_inertia(model, p.frame, pin.Inertia(p.mass, np.asarray(p.offset, float),
                                                  np.eye(3) * 1e-9), 1.0)
     for joint, value in damping.items():
         if not model.existJointName(joint):
             raise RobotError(f"damping: joint '{joint}' not in '{robot.name}'; joints: "
-                             f"{', '.join(robot.joint_names)}")
+                             f"{', '.join(robot.joint_names)}", f"damping.{joint}")
         model.damping[model.joints[model.getJointId(joint)].idx_v] = value
