@@ -9,14 +9,15 @@ Importing ilc_pin does not import meshcat, matplotlib or any browser library.
 """
 
 from .config import Config, load_config, parse_config
-from .errors import ConfigError, IlcError, ResultsError, RobotError
+from .errors import ConfigError, IlcError, LinearizationError, ResultsError, RobotError
 from .experiment import Experiment, build_experiment
 from .results import Run, load_run
 from .robot import Robot, known_robot_names, load_robot
 from .trial import Trial, tracking_cost
 
 __all__ = [
-    "Config", "ConfigError", "Experiment", "IlcError", "ResultsError", "Robot", "RobotError",
+    "Config", "ConfigError", "Experiment", "IlcError", "LinearizationError", "ResultsError",
+    "Robot", "RobotError",
     "Run", "Trial", "build_experiment", "known_robot_names", "load_config", "load_robot",
     "load_run", "parse_config", "tracking_cost",
 ]

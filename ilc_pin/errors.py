@@ -25,3 +25,7 @@ class RobotError(IlcError):
 
 class ResultsError(IlcError):
     """A result folder is missing, incomplete or unreadable."""
+
+
+class LinearizationError(IlcError):
+    """The linearization along a trial is not finite; the learning loop stops cleanly."""

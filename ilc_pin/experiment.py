@@ -73,6 +73,7 @@ class Experiment:
     feedback: Feedback
     runner: TrialRunner
     loop: LearningLoop
+    learner: LearnerModel | None = None
 
     @property
     def resolved_config(self) -> dict[str, Any]:
@@ -204,17 +205,18 @@ def build_experiment(cfg: Config) -> Experiment:
     v0 = (output.initial_velocity(q0, r[0, output.m:])
           if cfg.initial_state.velocity == "on_reference" else np.zeros(nv))
     plant = build_plant(cfg, nv)
-    learner = LearnerModel(robot if cfg.plant.type == "torque" else None, output, cfg.time.dt, nv)
     feedback = build_feedback(cfg, nv, output.m)
-    runner = TrialRunner(plant, output, feedback, t, r, q0, v0, u_limit(cfg, robot),
-                         cfg.stop.state_limit)
+    limit = u_limit(cfg, robot)
+    learner = LearnerModel(robot if cfg.plant.type == "torque" else None, output, cfg.time.dt,
+                           nv, feedback, limit)
+    runner = TrialRunner(plant, output, feedback, t, r, q0, v0, limit, cfg.stop.state_limit)
     s = cfg.stop
     loop = LearningLoop(runner, build_phases(cfg, learner),
                         StopRule(s.tolerance, s.max_iterations, s.patience, s.min_improvement,
                                  s.J_factor),
                         initial_u_ff(cfg, cfg.time.N, nv),
                         getattr(output, "summary_extras", None))
-    return Experiment(cfg, robot, plant, output, reference, feedback, runner, loop)
+    return Experiment(cfg, robot, plant, output, reference, feedback, runner, loop, learner)
 
 
 def _initial_q(cfg: Config, robot: Robot) -> np.ndarray:

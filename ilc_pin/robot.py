@@ -245,6 +245,23 @@ class Robot:
         """v_dot = M^-1 (tau - n(q, v)) by ABA with friction, shape (nv,) [rad/s^2]."""
         return pin.aba(self.model, self.data, q, v, tau - self.model.damping * v)
 
+    def forward_dynamics_derivatives(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray
+                                     ) -> tuple[np.ndarray, ...]:
+        """v_dot = ABA(q, v, tau - F v) at K points (time-major, each (K, nv)) and its
+        analytical Jacobians: returns v_dot (K, nv) and d v_dot / dq, / dv, / dtau
+        (each (K, nv, nv)); d/dtau = M^-1, and d/dv includes the friction term -M^-1 F."""
+        K, nv = q.shape
+        a, a_q = np.empty((K, nv)), np.empty((K, nv, nv))
+        a_v, a_tau = np.empty((K, nv, nv)), np.empty((K, nv, nv))
+        model, data, F = self.model, self.data, self.model.damping
+        tau_net = tau - F * v
+        derivatives = pin.computeABADerivatives
+        for k in range(K):  # one call per point: Pinocchio has no batched derivatives
+            a_q[k], a_v[k], a_tau[k] = derivatives(model, data, q[k], v[k], tau_net[k])
+            a[k] = data.ddq
+        a_v -= a_tau * F
+        return a, a_q, a_v, a_tau
+
     # ---- kinematics ------------------------------------------------------------------
     def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
         """World position of `frame`, shape (3,) [m]."""

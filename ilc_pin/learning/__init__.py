@@ -2,9 +2,10 @@
 
 from .base import LearnerModel, Update
 from .laws import Law, Law1, Law2, LawUpdate
+from .linearization import Linearization, Linearizer
 from .operators import ConstantGain, Operator, Pseudoinverse, SteepestDescent
 
 __all__ = [
-    "ConstantGain", "Law", "Law1", "Law2", "LawUpdate", "LearnerModel", "Operator",
-    "Pseudoinverse", "SteepestDescent", "Update",
+    "ConstantGain", "Law", "Law1", "Law2", "LawUpdate", "LearnerModel", "Linearization",
+    "Linearizer", "Operator", "Pseudoinverse", "SteepestDescent", "Update",
 ]

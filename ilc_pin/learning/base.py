@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..feedback import Feedback
 from ..outputs import OutputMap
 from ..robot import Robot
 from ..trial import Trial
@@ -17,13 +18,17 @@ class LearnerModel:
     """What the learner knows: its own model (never the plant's), the output map and dT.
 
     robot: the learner's robot for a torque-driven plant, or None for the kinematic model
-    (18), whose input is a joint acceleration (B2 = I).
+    (18), whose input is a joint acceleration (B2 = I). feedback and u_limit: the feedback
+    law running in the loop and the input limit |u_i| <= u_limit[i] (None: unlimited), for
+    updates that use the closed-loop linearization (`linearization.py`).
     """
 
     robot: Robot | None
     output: OutputMap
     dt: float
     nv: int
+    feedback: Feedback | None = None
+    u_limit: np.ndarray | None = None
 
     def B2_all(self, q: np.ndarray) -> np.ndarray:
         """Lower block of B(x) = [0; B2]: M(q_k)^-1 or I, shape (K, nv, nv)."""

@@ -1,0 +1,138 @@
+"""The learner's discrete closed-loop dynamics, linearized along a recorded trial.
+
+The plant input is u_k = sat(u_ff_k + u_fb(r_k - g(x_k), v_k)), held over [t_k, t_{k+1}),
+and the learner's model steps x_{k+1} = RK4(x_k, u_k) of v_dot = ABA(q, v, u - F v)
+(`plant.py`). Along a trial's states x_k and applied inputs u_k:
+
+    dx_{k+1} = A_k dx_k + B_k du_ff_k,     dy_k = C_k dx_k,     C_k = G(x_k)
+
+    A_k = A_k^rk4 + B_k^rk4 D_k K_x(x_k),  B_k = B_k^rk4 D_k,  K_x = -K_e G(x_k) + [0  K_v]
+
+A^rk4, B^rk4: the RK4 step's Jacobians by the chain rule through its four stages, from
+Pinocchio's analytical ABA derivatives at each stage (`Robot.forward_dynamics_derivatives`,
+all samples of a stage in one batch); D_k = diag(1 where the input is not clipped, 0 where
+it is); K_e, K_v the feedback law's gains on e and v (every feedback law is linear in the
+measured signals). Only the learner's model is used, never the plant's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import IlcError, LinearizationError
+from ..feedback import Feedback, NoFeedback
+from ..trial import Trial
+from .base import LearnerModel
+
+
+@dataclass(frozen=True)
+class Linearization:
+    """A: (N, 2nv, 2nv); B: (N, 2nv, nv); C: (N+1, 2m, 2nv), C_k = G(x_k) for k = 0..N."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+
+    @property
+    def N(self) -> int:
+        return len(self.A)
+
+    def lifted(self) -> np.ndarray:
+        """G_bar with [dy_1; ...; dy_N] = G_bar [du_0; ...; du_{N-1}], shape (N 2m, N nv):
+        block (k-1, j) = C_k A_{k-1} ... A_{j+1} B_j for j < k, zero above (causal)."""
+        N, nx, nv = self.B.shape
+        ny = self.C.shape[1]
+        G = np.zeros((N, ny, N, nv))
+        X = np.zeros((nx, 0))  # state k+1's response to inputs 0..k, one block per input
+        for k in range(N):
+            X = np.hstack([self.A[k] @ X, self.B[k]])
+            G[k, :, :k + 1] = (self.C[k + 1] @ X).reshape(ny, k + 1, nv)
+        return G.reshape(N * ny, N * nv)
+
+
+def feedback_gains(feedback: Feedback, ny: int, nv: int) -> tuple[np.ndarray, np.ndarray]:
+    """(K_e, K_v) with u_fb = K_e e + K_v v, shapes (nv, 2m) and (nv, nv), read off the
+    (linear) feedback law by evaluating it on unit vectors."""
+    if isinstance(feedback, NoFeedback):
+        return np.zeros((nv, ny)), np.zeros((nv, nv))
+    zero_e, zero_v = np.zeros(ny), np.zeros(nv)
+    K_e = np.column_stack([feedback(e, zero_v) for e in np.eye(ny)])
+    K_v = np.column_stack([feedback(zero_e, v) for v in np.eye(nv)])
+    return K_e, K_v
+
+
+class Linearizer:
+    """Builds the closed-loop `Linearization` along a trial from the learner's model."""
+
+    def __init__(self, learner: LearnerModel) -> None:
+        robot = learner.robot
+        if robot is not None and robot.nq != robot.nv:
+            raise IlcError(f"linearization needs nq == nv (revolute/prismatic joints); "
+                           f"'{robot.name}' has nq = {robot.nq}, nv = {robot.nv}")
+        self.learner = learner
+        self.nv = learner.nv
+        fb = learner.feedback or NoFeedback(self.nv)
+        self.K_e, self.K_v = feedback_gains(fb, learner.output.ny, self.nv)
+
+    def __call__(self, trial: Trial) -> Linearization:
+        return self.along(trial.q, trial.v, trial.u, trial.u_ff + trial.u_fb)
+
+    def along(self, q: np.ndarray, v: np.ndarray, u: np.ndarray,
+              command: np.ndarray | None = None) -> Linearization:
+        """Linearize at states q, v, shape (N+1, nv), and applied inputs u, shape (N, nv);
+        `command` = u_ff + u_fb before saturation (default u: nothing clipped).
+        Raises LinearizationError if a matrix is not finite."""
+        with np.errstate(all="ignore"):
+            A_rk, B_rk = self._rk4_jacobians(q[:-1], v[:-1], u)
+            C = np.asarray(self.learner.output.G_all(q, v), float)
+            lim = self.learner.u_limit
+            free = np.ones_like(u) if lim is None or command is None else (
+                np.abs(command) <= lim).astype(float)
+            B = B_rk * free[:, None, :]
+            nv = self.nv
+            K_x = -self.K_e @ C[:-1]
+            K_x[:, :, nv:] += self.K_v
+            A = A_rk + B @ K_x
+        for name, M in (("A", A), ("B", B), ("C", C)):
+            bad = ~np.isfinite(M).all(axis=tuple(range(1, M.ndim)))
+            if bad.any():
+                k = int(np.argmax(bad))
+                raise LinearizationError(
+                    f"linearization along the trial is not finite: {name}_k has non-finite "
+                    f"entries at {int(bad.sum())} samples, first k = {k}")
+        return Linearization(A, B, C)
+
+    # ---- the RK4 step and its Jacobians --------------------------------------------------
+    def _accel(self, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, ...]:
+        """v_dot and its Jacobians d/dq, d/dv, d/du at K points, (K, nv) and (K, nv, nv)."""
+        robot = self.learner.robot
+        if robot is None:  # kinematic model (18): v_dot = u
+            K, nv = q.shape
+            zero = np.zeros((K, nv, nv))
+            return u.copy(), zero, zero, np.broadcast_to(np.eye(nv), (K, nv, nv))
+        return robot.forward_dynamics_derivatives(q, v, u)
+
+    def _rk4_jacobians(self, q: np.ndarray, v: np.ndarray,
+                       u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """d x_{k+1} / d(x_k, u_k) of one classical RK4 step (same stages as TorquePlant),
+        shapes (N, 2nv, 2nv) and (N, 2nv, nv). Each stage is evaluated for all k at once."""
+        h, (N, nv) = self.learner.dt, q.shape
+        nz = 3 * nv  # columns: [dq, dv, du]
+        eye = np.eye(nz)
+        dq0 = np.broadcast_to(eye[:nv], (N, nv, nz))
+        dv0 = np.broadcast_to(eye[nv:2 * nv], (N, nv, nz))
+        du = eye[2 * nv:]
+        qs, vs, dqs, dvs = q, v, dq0, dv0
+        sum_q, sum_v = np.zeros((N, nv, nz)), np.zeros((N, nv, nz))
+        for c, w in ((0.5, 1.0), (0.5, 2.0), (1.0, 2.0), (None, 1.0)):
+            a, a_q, a_v, a_u = self._accel(qs, vs, u)
+            dk_q, dk_v = dvs, a_q @ dqs + a_v @ dvs + a_u @ du
+            sum_q += w * dk_q
+            sum_v += w * dk_v
+            if c is not None:  # next stage: x + c h k_s
+                qs, vs = q + c * h * vs, v + c * h * a
+                dqs, dvs = dq0 + c * h * dk_q, dv0 + c * h * dk_v
+        J = np.concatenate([dq0 + (h / 6.0) * sum_q, dv0 + (h / 6.0) * sum_v], axis=1)
+        return J[:, :, :2 * nv], J[:, :, 2 * nv:]
