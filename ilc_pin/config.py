@@ -17,7 +17,7 @@ from typing import Annotated, Any, Literal, Union
 
 import yaml
 from pydantic import (BaseModel, ConfigDict, Field, NonNegativeFloat, PositiveFloat,
-                      PositiveInt, ValidationError, model_validator)
+                      PlainValidator, PositiveInt, ValidationError, model_validator)
 
 from .errors import ConfigError
 from .robot import known_robot_names
@@ -210,6 +210,66 @@ class LearningCfg(Strict):
     initial_u_ff: str | None = None
 
 
+def _non_negative(value: Any) -> float | list[float]:
+    values = value if isinstance(value, list) else [value]
+    if not values or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                             for x in values):
+        raise ValueError("expected a number or a list of numbers")
+    if min(values) < 0:
+        raise ValueError("must be >= 0 (a standard deviation)")
+    return [float(x) for x in values] if isinstance(value, list) else float(value)
+
+
+PerJoint = Annotated[Any, PlainValidator(_non_negative)]
+"""One non-negative value for every joint, or one per joint (shape checked at build)."""
+
+
+class NoiseCfg(Strict):
+    """Gaussian measurement noise on q [rad] and q_dot [rad/s] (standard deviations)."""
+
+    q_std: PerJoint = 0.0
+    v_std: PerJoint = 0.0
+
+
+class InitialErrorCfg(Strict):
+    """Plant initial state = nominal + offset (every trial) + Gaussian (new each trial)."""
+
+    q: list[float] | None = None
+    v: list[float] | None = None
+    q_std: PerJoint = 0.0
+    v_std: PerJoint = 0.0
+
+
+class RepeatingDisturbanceCfg(Strict):
+    """d(t) = constant + amplitude sin(2 pi frequency_hz t + phase) [N m], every trial."""
+
+    constant: list[float] | None = None
+    amplitude: list[float] | None = None
+    frequency_hz: NonNegativeFloat = 0.0
+    phase: float = 0.0
+
+
+class NonRepeatingDisturbanceCfg(Strict):
+    """White Gaussian torque [N m], held over each sample, new in every trial."""
+
+    std: PerJoint
+
+
+class DisturbanceCfg(Strict):
+    repeating: RepeatingDisturbanceCfg | None = None
+    non_repeating: NonRepeatingDisturbanceCfg | None = None
+
+
+class ConditionsCfg(Strict):
+    """Non-ideal conditions of the plant (the learner's model knows none of them). Random
+    parts are drawn from (seed, trial index): a resumed run sees the same values."""
+
+    seed: Annotated[int, Field(ge=0)] = 0
+    noise: NoiseCfg | None = None
+    initial_error: InitialErrorCfg | None = None
+    disturbance: DisturbanceCfg | None = None
+
+
 class StopCfg(Strict):
     tolerance: PositiveFloat = 1e-4
     max_iterations: Annotated[int, Field(ge=0)] = 50
@@ -245,6 +305,7 @@ class Config(Strict):
     feedback: FeedbackCfg = FeedbackCfg()
     saturation: SaturationCfg | None = None
     learning: LearningCfg = LearningCfg()
+    conditions: ConditionsCfg | None = None
     stop: StopCfg = StopCfg()
     paper: PaperCfg | None = None
 

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from .conditions import build_conditions
 from .config import Config, Gain, RobotCfg, UpdateCfg
 from .errors import ConfigError, RobotError
 from .feedback import PD, Feedback, NoFeedback, VelocityDamping
@@ -209,7 +210,10 @@ def build_experiment(cfg: Config) -> Experiment:
     limit = u_limit(cfg, robot)
     learner = LearnerModel(robot if cfg.plant.type == "torque" else None, output, cfg.time.dt,
                            nv, feedback, limit)
-    runner = TrialRunner(plant, output, feedback, t, r, q0, v0, limit, cfg.stop.state_limit)
+    conditions = (build_conditions(cfg.conditions, robot.nq, nv, t) if cfg.conditions
+                  else None)
+    runner = TrialRunner(plant, output, feedback, t, r, q0, v0, limit, cfg.stop.state_limit,
+                         conditions)
     s = cfg.stop
     loop = LearningLoop(runner, build_phases(cfg, learner),
                         StopRule(s.tolerance, s.max_iterations, s.patience, s.min_improvement,

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .conditions import Conditions, TrialConditions
 from .feedback import Feedback, NoFeedback
 from .outputs import OutputMap
 from .plant import Plant
@@ -22,8 +23,9 @@ CHECK_EVERY = 16
 class Trial:
     """The record of one trial (time-major arrays).
 
-    t: (N+1,) [s]; q: (N+1, nq) [rad]; v: (N+1, nv) [rad/s]; u_ff, u_fb, u: (N, nv) [N m]
-    (u is the applied input after saturation); y, r, e: (N+1, 2m) with e = r - y;
+    t: (N+1,) [s]; q: (N+1, nq) [rad]; v: (N+1, nv) [rad/s], as measured (with non-ideal
+    `conditions` the true state is in extra["q_true"], extra["v_true"]); u_ff, u_fb, u:
+    (N, nv) [N m] (u is the applied input after saturation); y, r, e: (N+1, 2m), e = r - y;
     J = (1/T) integral of ||e1||^2 dt (trapezoid rule); diverged: the state left its bounds
     or became non-finite, and samples after that are NaN. `extra` holds named per-sample
     series added by outputs (e.g. manipulability, shape (N+1,)).
@@ -66,7 +68,8 @@ class TrialRunner:
     """Everything fixed across trials: plant, output map, feedback, reference, x0, limits.
 
     r: reference samples, shape (N+1, 2m); u_limit: |u_i| <= u_limit[i] or None;
-    state_limit: |q|, |v| above this (or non-finite) counts as divergence.
+    state_limit: |q|, |v| above this (or non-finite) counts as divergence;
+    conditions: measurement noise, initial-state error, disturbances (None: ideal).
     """
 
     plant: Plant
@@ -78,6 +81,7 @@ class TrialRunner:
     v0: np.ndarray
     u_limit: np.ndarray | None = None
     state_limit: float = 1e3
+    conditions: Conditions | None = None
 
     def run(self, index: int, u_ff: np.ndarray, phase: str = "tracking") -> Trial:
         """Simulate one trial with feedforward u_ff, shape (N, nv); returns its record."""
@@ -86,37 +90,44 @@ class TrialRunner:
         v = np.full((N + 1, len(self.v0)), np.nan)
         u_fb = np.zeros_like(u_ff)
         u_all = np.zeros_like(u_ff)
+        c = None if self.conditions is None else self.conditions.for_trial(
+            index, self.q0, self.v0)
         with np.errstate(all="ignore"):
-            diverged = self._simulate(u_ff, q, v, u_fb, u_all)
-            y = self.output.measure_all(np.nan_to_num(q), np.nan_to_num(v))
+            diverged = self._simulate(u_ff, q, v, u_fb, u_all, c)
+            qm, vm = (q, v) if c is None else (q + c.q_noise, v + c.v_noise)
+            y = self.output.measure_all(np.nan_to_num(qm), np.nan_to_num(vm))
             y[np.isnan(q).any(axis=1)] = np.nan
             e = self.r - y
             J = tracking_cost(self.t, e) if not diverged else float("nan")
         if not diverged and not np.isfinite(J):
             diverged = True
-        return Trial(index, self.t, q, v, u_ff.copy(), u_fb, u_all, y, self.r, e, J,
-                     diverged, self.output.extras(q, v) if hasattr(self.output, "extras")
-                     else {}, phase)
+        extra = self.output.extras(qm, vm) if hasattr(self.output, "extras") else {}
+        if c is not None:
+            extra |= {"q_true": q, "v_true": v}
+        return Trial(index, self.t, qm, vm, u_ff.copy(), u_fb, u_all, y, self.r, e, J,
+                     diverged, extra, phase)
 
     def _simulate(self, u_ff: np.ndarray, q: np.ndarray, v: np.ndarray, u_fb: np.ndarray,
-                  u_all: np.ndarray) -> bool:
-        """The per-sample loop; fills q, v, u_fb, u in place; returns True on divergence."""
+                  u_all: np.ndarray, c: TrialConditions | None = None) -> bool:
+        """The per-sample loop; fills the true q, v and u_fb, u in place; feedback sees the
+        measured state; returns True on divergence."""
         step, measure, fb, r = self.plant.step, self.output.measure, self.feedback, self.r
         lim = self.u_limit
         no_feedback = isinstance(fb, NoFeedback)
-        qk, vk = self.q0.copy(), self.v0.copy()
+        qk, vk = (self.q0.copy(), self.v0.copy()) if c is None else (c.q0.copy(), c.v0.copy())
         q[0], v[0] = qk, vk
         for k in range(len(u_ff)):
             if no_feedback:
                 u = u_ff[k]
             else:
-                ufb = fb(r[k] - measure(qk, vk), vk)
+                qm, vm = (qk, vk) if c is None else (qk + c.q_noise[k], vk + c.v_noise[k])
+                ufb = fb(r[k] - measure(qm, vm), vm)
                 u_fb[k] = ufb
                 u = u_ff[k] + ufb
             if lim is not None:
                 u = np.minimum(np.maximum(u, -lim), lim)
             u_all[k] = u
-            qk, vk = step(qk, vk, u)
+            qk, vk = step(qk, vk, u if c is None else u + c.torque[k])
             q[k + 1] = qk
             v[k + 1] = vk
             if k % CHECK_EVERY == 0 and not (np.abs(vk).max() < self.state_limit
