@@ -192,11 +192,27 @@ class UpdateCfg(Strict):
         return self
 
 
+class NormOptimalCfg(Strict):
+    """Norm-optimal ILC (learning/norm_optimal.py): minimise ||e_{i+1}||_Q^2 +
+    ||u_{i+1} - u_i||_R^2 + ||u_{i+1}||_S^2 on the linearization along the last trial.
+    Q: (2m x 2m) >= 0, R: (nv x nv) > 0, S: (nv x nv) >= 0 (each a number, a diagonal or a
+    matrix); solver: riccati (O(N), default) or lifted (dense, O(N^3))."""
+
+    law: Literal["norm_optimal"]
+    Q: Gain
+    R: Gain
+    S: Gain = 0.0
+    solver: Literal["riccati", "lifted"] = "riccati"
+
+
+UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg], Field(discriminator="law")]
+
+
 class PhaseCfg(Strict):
     """A phase of the run: `iterations` updates (or, if omitted, until J < tolerance)."""
 
     name: str
-    updates: list[UpdateCfg] | None = None
+    updates: list[UpdateItem] | None = None
     iterations: PositiveInt | None = None
 
 
@@ -204,7 +220,7 @@ class LearningCfg(Strict):
     """updates: summed each iteration (e.g. 1.a & 2.b). initial_u_ff: a .npy file of shape
     (N, nv) for trial 0 (default zeros)."""
 
-    updates: list[UpdateCfg] = []
+    updates: list[UpdateItem] = []
     law1_boundary: Literal["one_sided", "repeat"] = "one_sided"
     phases: list[PhaseCfg] | None = None
     initial_u_ff: str | None = None

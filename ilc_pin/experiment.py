@@ -11,13 +11,14 @@ from typing import Any
 import numpy as np
 
 from .conditions import build_conditions
-from .config import Config, Gain, RobotCfg, UpdateCfg
+from .config import Config, Gain, NormOptimalCfg, RobotCfg, UpdateCfg
 from .errors import ConfigError, RobotError
 from .feedback import PD, Feedback, NoFeedback, VelocityDamping
 from .learning import (ConstantGain, LawUpdate, LearnerModel, Pseudoinverse,
                        SteepestDescent)
 from .learning.base import Update
 from .learning.laws import Law1, Law2
+from .learning.norm_optimal import NormOptimal
 from .loop import LearningLoop, Phase, StopRule
 from .outputs import JointOutput, OutputMap
 from .plant import KinematicPlant, Plant, TorquePlant
@@ -116,8 +117,13 @@ def build_feedback(cfg: Config, nv: int, m: int) -> Feedback:
     return VelocityDamping(gain_matrix(fb.Kv, nv, nv, "feedback.Kv"))
 
 
-def build_update(u: UpdateCfg, path: str, learner: LearnerModel, boundary: str) -> Update:
+def build_update(u: UpdateCfg | NormOptimalCfg, path: str, learner: LearnerModel,
+                 boundary: str) -> Update:
     nv, ny = learner.nv, learner.output.ny
+    if isinstance(u, NormOptimalCfg):
+        return NormOptimal(learner, weight(u.Q, ny, f"{path}.Q", definite=False),
+                           weight(u.R, nv, f"{path}.R", definite=True),
+                           weight(u.S, nv, f"{path}.S", definite=False), u.solver)
     law = Law1(boundary) if u.law == 1 else Law2()
     if u.operator == "a":
         op: Any = Pseudoinverse(learner, u.constant_inertia, u.damping)
@@ -131,6 +137,19 @@ def build_update(u: UpdateCfg, path: str, learner: LearnerModel, boundary: str) 
     else:
         op = SteepestDescent(learner, gain_matrix(u.Q, ny, ny, f"{path}.Q"))
     return LawUpdate(law, op)
+
+
+def weight(value: Gain, n: int, path: str, definite: bool) -> np.ndarray:
+    """A symmetric weight matrix, shape (n, n): positive definite or semidefinite."""
+    W = gain_matrix(value, n, n, path)
+    tol = 1e-12 * max(1.0, np.abs(W).max())
+    if not np.allclose(W, W.T, rtol=0.0, atol=tol):
+        raise ConfigError(f"'{path}': a weight matrix must be symmetric, got {value!r}")
+    low = float(np.linalg.eigvalsh(W).min())
+    if low < -tol or (definite and low <= 0.0):
+        kind = "positive definite" if definite else "positive semidefinite"
+        raise ConfigError(f"'{path}': must be {kind}; its smallest eigenvalue is {low:.3g}")
+    return W
 
 
 def build_phases(cfg: Config, learner: LearnerModel) -> list[Phase]:

@@ -19,13 +19,14 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from . import results
-from .errors import ResultsError
+from .errors import LinearizationError, ResultsError
 from .learning.base import Update
 from .trial import Trial, TrialRunner
 
 log = logging.getLogger(__name__)
 
-STOP_REASONS = ("converged", "max_iterations", "diverged", "no_improvement", "singular")
+STOP_REASONS = ("converged", "max_iterations", "diverged", "no_improvement", "singular",
+                "linearization_failed")
 
 
 @dataclass(frozen=True)
@@ -82,12 +83,18 @@ class LearningLoop:
         trials = self._prepare(out_dir, config, resume)
         start = time.perf_counter()
         reason: str | None = None
+        detail: str | None = None
         if trials:
             reason = self._decide(trials)[0]
         try:
             while reason is None:
                 if trials:
-                    phase, u_ff = self._next_input(trials)
+                    try:
+                        phase, u_ff = self._next_input(trials)
+                    except LinearizationError as exc:  # an outcome, like divergence
+                        log.warning("stopping after trial %d: %s", len(trials) - 1, exc)
+                        reason, detail = "linearization_failed", str(exc)
+                        break
                 else:
                     phase, u_ff = self.phases[0].name, self._initial_u_ff()
                 trial = self.runner.run(len(trials), u_ff, phase)
@@ -100,7 +107,7 @@ class LearningLoop:
         except KeyboardInterrupt:
             self._write_summary(out_dir, trials, "interrupted")
             raise
-        return self._write_summary(out_dir, trials, reason)
+        return self._write_summary(out_dir, trials, reason, detail)
 
     # ---- pieces ----------------------------------------------------------------------
     def _initial_u_ff(self) -> np.ndarray:
@@ -161,7 +168,8 @@ class LearningLoop:
             u_ff += update.delta(last)
         return phase.name, u_ff
 
-    def _write_summary(self, out_dir: Path, trials: list[Trial], reason: str) -> dict[str, Any]:
+    def _write_summary(self, out_dir: Path, trials: list[Trial], reason: str,
+                       detail: str | None = None) -> dict[str, Any]:
         summary: dict[str, Any] = {
             "iterations": max(len(trials) - 1, 0),
             "J": [results.finite_or_none(t.J) for t in trials],
@@ -172,6 +180,8 @@ class LearningLoop:
                                             for t in trials])) if trials else None,
             "phases": [t.phase for t in trials],
         }
+        if detail is not None:
+            summary["stop_detail"] = detail
         if self.summary_extras is not None and trials:
             summary |= self.summary_extras(trials, self)
         results.write_json(out_dir / "summary.json", summary)

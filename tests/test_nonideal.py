@@ -8,7 +8,7 @@ import shutil
 import numpy as np
 import pytest
 
-from noilc_helpers import PAPER, config, config_data
+from noilc_helpers import NOILC, PAPER, config, config_data
 from ilc_pin.errors import ConfigError
 from ilc_pin.experiment import build_experiment
 from ilc_pin.results import load_run
@@ -109,6 +109,12 @@ def test_resuming_a_noisy_mismatched_run_repeats_it_exactly(tmp_path) -> None:
     a, b = load_run(tmp_path / "a").trials, load_run(tmp_path / "b").trials
     assert [t.J for t in a] == [t.J for t in b] and len(a) == 7
     np.testing.assert_array_equal(a[-1].extra["q_true"], b[-1].extra["q_true"])
+
+
+def test_the_mismatch_config_has_a_heavier_plant_than_the_learner_model() -> None:
+    exp = build_experiment(config(config_data(NOILC / "ex1b_noilc_mismatch.yaml"), NOILC))
+    q = np.array([1.0, -1.0])
+    np.testing.assert_allclose(exp.plant.robot.M(q), 1.2 * exp.robot.M(q), rtol=1e-12)
 
 
 @pytest.mark.parametrize("conditions, message", [

@@ -3,9 +3,10 @@
 from .base import LearnerModel, Update
 from .laws import Law, Law1, Law2, LawUpdate
 from .linearization import Linearization, Linearizer
+from .norm_optimal import NormOptimal
 from .operators import ConstantGain, Operator, Pseudoinverse, SteepestDescent
 
 __all__ = [
     "ConstantGain", "Law", "Law1", "Law2", "LawUpdate", "LearnerModel", "Linearization",
-    "Linearizer", "Operator", "Pseudoinverse", "SteepestDescent", "Update",
+    "Linearizer", "NormOptimal", "Operator", "Pseudoinverse", "SteepestDescent", "Update",
 ]
