@@ -208,6 +208,13 @@ class NormOptimalCfg(Strict):
 UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg], Field(discriminator="law")]
 
 
+class QFilterCfg(Strict):
+    """Zero-phase low-pass (Butterworth, forward-backward) on the updated feedforward."""
+
+    cutoff_hz: PositiveFloat
+    order: Annotated[int, Field(ge=1, le=8)] = 2
+
+
 class PhaseCfg(Strict):
     """A phase of the run: `iterations` updates (or, if omitted, until J < tolerance)."""
 
@@ -218,12 +225,13 @@ class PhaseCfg(Strict):
 
 class LearningCfg(Strict):
     """updates: summed each iteration (e.g. 1.a & 2.b). initial_u_ff: a .npy file of shape
-    (N, nv) for trial 0 (default zeros)."""
+    (N, nv) for trial 0 (default zeros). q_filter: u_ff^{i+1} = Q(u_ff^i + sum of updates)."""
 
     updates: list[UpdateItem] = []
     law1_boundary: Literal["one_sided", "repeat"] = "one_sided"
     phases: list[PhaseCfg] | None = None
     initial_u_ff: str | None = None
+    q_filter: QFilterCfg | None = None
 
 
 def _non_negative(value: Any) -> float | list[float]:

@@ -19,6 +19,7 @@ from .learning import (ConstantGain, LawUpdate, LearnerModel, Pseudoinverse,
 from .learning.base import Update
 from .learning.laws import Law1, Law2
 from .learning.norm_optimal import NormOptimal
+from .learning.qfilter import QFilter
 from .loop import LearningLoop, Phase, StopRule
 from .outputs import JointOutput, OutputMap
 from .plant import KinematicPlant, Plant, TorquePlant
@@ -152,6 +153,20 @@ def weight(value: Gain, n: int, path: str, definite: bool) -> np.ndarray:
     return W
 
 
+def build_q_filter(cfg: Config) -> QFilter | None:
+    qf = cfg.learning.q_filter
+    if qf is None:
+        return None
+    try:
+        q_filter = QFilter(qf.cutoff_hz, qf.order, cfg.time.dt)
+    except ValueError as exc:
+        raise ConfigError(f"'learning.q_filter.cutoff_hz': {exc}") from None
+    if cfg.time.N < q_filter.min_samples:
+        raise ConfigError(f"'learning.q_filter': N = {cfg.time.N} samples is too short for "
+                          f"order {qf.order} (needs {q_filter.min_samples}); lower the order")
+    return q_filter
+
+
 def build_phases(cfg: Config, learner: LearnerModel) -> list[Phase]:
     lc = cfg.learning
     base = [build_update(u, f"learning.updates[{i}]", learner, lc.law1_boundary)
@@ -238,7 +253,7 @@ def build_experiment(cfg: Config) -> Experiment:
                         StopRule(s.tolerance, s.max_iterations, s.patience, s.min_improvement,
                                  s.J_factor),
                         initial_u_ff(cfg, cfg.time.N, nv),
-                        getattr(output, "summary_extras", None))
+                        getattr(output, "summary_extras", None), build_q_filter(cfg))
     return Experiment(cfg, robot, plant, output, reference, feedback, runner, loop, learner)
 
 

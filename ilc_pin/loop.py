@@ -64,13 +64,15 @@ class Progress:
 
 @dataclass
 class LearningLoop:
-    """Everything needed to learn: the trial runner, the phases, the stop rule."""
+    """Everything needed to learn: the trial runner, the phases, the stop rule, and an
+    optional Q-filter applied to each updated feedforward (`learning/qfilter.py`)."""
 
     runner: TrialRunner
     phases: Sequence[Phase]
     stop: StopRule = field(default_factory=StopRule)
     u_ff0: np.ndarray | None = None
     summary_extras: Callable[[list[Trial], "LearningLoop"], dict[str, Any]] | None = None
+    q_filter: Callable[[np.ndarray], np.ndarray] | None = None
 
     def run(self, out_dir: Path, config: dict[str, Any], resume: bool = False,
             on_trial: Callable[[Progress], None] | None = None) -> dict[str, Any]:
@@ -166,6 +168,8 @@ class LearningLoop:
         u_ff = last.u_ff.copy()
         for update in phase.updates:
             u_ff += update.delta(last)
+        if self.q_filter is not None:
+            u_ff = self.q_filter(u_ff)
         return phase.name, u_ff
 
     def _write_summary(self, out_dir: Path, trials: list[Trial], reason: str,

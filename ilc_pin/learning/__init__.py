@@ -5,8 +5,10 @@ from .laws import Law, Law1, Law2, LawUpdate
 from .linearization import Linearization, Linearizer
 from .norm_optimal import NormOptimal
 from .operators import ConstantGain, Operator, Pseudoinverse, SteepestDescent
+from .qfilter import QFilter
 
 __all__ = [
     "ConstantGain", "Law", "Law1", "Law2", "LawUpdate", "LearnerModel", "Linearization",
-    "Linearizer", "NormOptimal", "Operator", "Pseudoinverse", "SteepestDescent", "Update",
+    "Linearizer", "NormOptimal", "Operator", "Pseudoinverse", "QFilter", "SteepestDescent",
+    "Update",
 ]
