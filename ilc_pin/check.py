@@ -1,0 +1,233 @@
+"""Convergence check before any trial, along the reference trajectory (`ilc-pin check`).
+
+Predictions from the learner's model only (never the plant's):
+
+1. The paper's condition (11): rho_k = ||I - L_k G(x_k) Phi(x_k)||_2 <= rho < 1 for all
+   k, with L_k the sum of the phase's operator gains and Phi = dT B (section 5.1).
+2. The lifted iteration matrix of the input error du = u_ff - u*, du^{i+1} = T du^i,
+
+       T = Q_f (I - L_bar G_bar)
+
+   G_bar: the closed-loop linearization along the reference, lifted (linearization.py);
+   L_bar: the phase's updates lifted; Q_f: the lifted Q-filter (identity if none).
+   rho(T) < 1 <=> the iteration converges asymptotically; ||T||_2 < 1 <=> ||du|| decreases
+   monotonically. When rho(T) < 1 <= ||T||, du can grow a long way before it decays
+   (law 2.a), so the check also follows the linear model from this task's initial error
+   du^0 = u_ff^0 - u* (u*: the learner's inverse dynamics along the reference) and
+   predicts J_0..J_n for the n = max_iterations updates the stop rule allows.
+
+Verdict: "fails" if rho(T) > 1 or the predicted J exceeds the run's divergence rule
+(J > J_factor J_0); "converges" if the predicted J falls below the tolerance within n
+iterations (monotonically if ||T||_2 < 1); otherwise "too slow". Phases after the first
+start from an unknown feedforward: they get rho(T) and ||T||_2 only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .experiment import Experiment
+from .learning.base import Update
+from .learning.laws import LawUpdate
+from .learning.linearization import Linearization, Linearizer
+from .learning.norm_optimal import NormOptimal
+from .outputs import JointOutput
+from .trial import Trial, tracking_cost
+
+#: Lifted matrices larger than this (N nv) are not formed by default.
+MAX_LIFTED = 3000
+
+
+@dataclass(frozen=True)
+class PhaseCheck:
+    """The predictions for one phase. rho_k: condition (11) per sample, shape (N,), or None
+    when an update has no local gain L_k (norm-optimal); J_pred: predicted J_0..J_n (first
+    phase only); lifted numbers None when the lifted analysis was skipped."""
+
+    phase: str
+    updates: str
+    rho_k: np.ndarray | None
+    spectral_radius: float | None
+    sigma_max: float | None
+    J_pred: np.ndarray | None
+    converges: bool | None
+    verdict: str
+
+
+def reference_states(exp: Experiment, newton_steps: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Joint states (q, v), shape (N+1, nv), that follow the reference: r itself in joint
+    space; in task space by differential inverse kinematics from q0: q_k predicted from
+    q_{k-1} + dT v_{k-1}, corrected by Newton steps q += J^+ (r1_k - p(q)), and the
+    least-norm velocity v_k = J(q_k)^+ r2_k (J = the position rows of G)."""
+    r, out = exp.runner.r, exp.output
+    m = out.m
+    if isinstance(out, JointOutput):
+        return r[:, :m].copy(), r[:, m:].copy()
+    dt, nv = exp.config.time.dt, len(exp.runner.q0)
+    zero = np.zeros(nv)
+
+    def J_pinv(q: np.ndarray) -> np.ndarray:
+        return np.linalg.pinv(out.G_all(q[None], zero[None])[0, :m, :nv])
+
+    q, v = np.empty((len(r), nv)), np.empty((len(r), nv))
+    for k in range(len(r)):
+        qk = exp.runner.q0.copy() if k == 0 else q[k - 1] + dt * v[k - 1]
+        for _ in range(newton_steps if k else 0):
+            qk = qk + J_pinv(qk) @ (r[k, :m] - out.measure(qk, zero)[:m])
+        q[k], v[k] = qk, J_pinv(qk) @ r[k, m:]
+    return q, v
+
+
+def reference_trial(exp: Experiment) -> Trial:
+    """A trial that follows the reference: its states, the learner's inverse-dynamics
+    feedforward u_k = M(q_k) a_k + n(q_k, v_k), a_k = (v_{k+1} - v_k) / dT, no feedback."""
+    q, v = reference_states(exp)
+    dt, robot = exp.config.time.dt, exp.robot
+    a = np.diff(v, axis=0) / dt
+    if exp.config.plant.type == "torque":
+        u_ff = np.array([robot.M(qk) @ ak + robot.n(qk, vk) for qk, vk, ak in zip(q, v, a)])
+    else:
+        u_ff = a
+    lim = exp.runner.u_limit
+    u = u_ff if lim is None else np.clip(u_ff, -lim, lim)
+    y = exp.output.measure_all(q, v)
+    e = exp.runner.r - y
+    return Trial(0, exp.runner.t, q, v, u_ff, np.zeros_like(u_ff), u, y, exp.runner.r, e, 0.0)
+
+
+def local_gain(update: Update, trial: Trial) -> np.ndarray | None:
+    """L_k of a paper law, shape (N, nv, 2m); None for updates without one."""
+    if not isinstance(update, LawUpdate):
+        return None
+    L = update.operator.gains(trial)
+    return L if L.ndim == 3 else np.broadcast_to(L, (trial.N,) + L.shape)
+
+
+def lifted_update(update: Update, trial: Trial) -> np.ndarray:
+    """L_bar with du = L_bar [e_0; ...; e_N] (the part linear in e), shape (N nv, (N+1) 2m)."""
+    N, ny = trial.N, trial.e.shape[1]
+    if isinstance(update, NormOptimal):
+        L = update.lifted_gain(trial)
+        return np.hstack([np.zeros((L.shape[0], ny)), L])
+    if not isinstance(update, LawUpdate):
+        raise TypeError(f"cannot lift {type(update).__name__}")
+    P = (N + 1) * ny  # the law's signal is linear in e: apply it to every unit vector
+    s = update.law.signal(np.eye(P).reshape(N + 1, ny * P)).reshape(N, ny, P)
+    return np.einsum("kij,kjp->kip", local_gain(update, trial), s).reshape(-1, P)
+
+
+def iteration_matrix(updates: list[Update], trial: Trial, lin: Linearization,
+                     q_filter=None) -> tuple[np.ndarray, np.ndarray]:
+    """(T, G): T = Q_f (I - L_bar G), shape (N nv, N nv); G the lifted linearization with a
+    zero block row for e_0 (no input reaches it), shape ((N+1) 2m, N nv)."""
+    N, nv = trial.u_ff.shape
+    G = np.vstack([np.zeros((trial.e.shape[1], N * nv)), lin.lifted()])
+    T = np.eye(N * nv) - sum(lifted_update(u, trial) for u in updates) @ G
+    if q_filter is not None:
+        T = q_filter(T.reshape(N, nv, N * nv)).reshape(N * nv, N * nv)
+    return T, G
+
+
+def spectral_radius(T: np.ndarray, block: int) -> float:
+    """rho(T). A causal T is block lower triangular: its eigenvalues are those of the
+    diagonal blocks, computed per block (the full eigensolver is unreliable for the
+    strongly non-normal T of a causal law)."""
+    n = T.shape[0] // block
+    B = T.reshape(n, block, n, block)
+    upper = np.triu(np.ones((n, n), bool), 1)
+    if not np.any(np.abs(B.transpose(0, 2, 1, 3)[upper]) > 1e-12 * np.abs(T).max()):
+        diag = B[np.arange(n), :, np.arange(n), :]
+        return float(np.abs(np.linalg.eigvals(diag)).max())
+    return float(np.abs(np.linalg.eigvals(T)).max())
+
+
+def predicted_J(T: np.ndarray, G: np.ndarray, du0: np.ndarray, t: np.ndarray,
+                n: int) -> np.ndarray:
+    """J_i, i = 0..n, of the linear model's prediction e^i = -G_bar T^i du^0 for the
+    task's initial input error du^0 = u_ff^0 - u*, shape (n+1,)."""
+    out, du = [], du0.ravel()
+    for _ in range(n + 1):
+        out.append(tracking_cost(t, -(G @ du).reshape(len(t), -1)))
+        du = T @ du
+        if not np.isfinite(du).all():
+            break
+    return np.array(out + [np.inf] * (n + 1 - len(out)))
+
+
+def describe(update: Update) -> str:
+    if isinstance(update, LawUpdate):
+        return f"{update.law.name}.{update.operator.name}"
+    return "norm-optimal" if isinstance(update, NormOptimal) else type(update).__name__
+
+
+def condition_11(updates: list[Update], trial: Trial, exp: Experiment) -> np.ndarray | None:
+    """rho_k = ||I - (sum_j L_k^j) G_k Phi_k||_2, shape (N,); None if an update has no L_k."""
+    gains = [local_gain(u, trial) for u in updates]
+    if not gains or any(g is None for g in gains):
+        return None
+    GPhi = exp.learner.GPhi_all(trial.q[:-1], trial.v[:-1])
+    return np.linalg.norm(np.eye(exp.learner.nv) - sum(gains) @ GPhi, 2, axis=(1, 2))
+
+
+def check(exp: Experiment, max_lifted: int = MAX_LIFTED) -> list[PhaseCheck]:
+    """The predictions for every phase of the experiment (see the module docstring)."""
+    trial = reference_trial(exp)
+    lin = Linearizer(exp.learner).along(trial.q, trial.v, trial.u, trial.u_ff)
+    stop = exp.config.stop
+    u_ff0 = exp.loop.u_ff0 if exp.loop.u_ff0 is not None else np.zeros_like(trial.u_ff)
+    du0: np.ndarray | None = u_ff0 - trial.u_ff
+    clipped = int(np.count_nonzero(np.any(trial.u != trial.u_ff, axis=1)))
+    out = []
+    for phase in exp.loop.phases:
+        ups = list(phase.updates)
+        rho = sig = J = converges = None
+        if not ups:
+            verdict = "no learning updates: nothing to converge"
+        elif trial.u.size > max_lifted:
+            verdict = (f"lifted analysis skipped (N nv = {trial.u.size} > {max_lifted}; "
+                       "raise --max-size)")
+        else:
+            T, G = iteration_matrix(ups, trial, lin, exp.loop.q_filter)
+            rho, sig = spectral_radius(T, exp.learner.nv), float(np.linalg.norm(T, 2))
+            if du0 is not None:
+                J = predicted_J(T, G, du0, trial.t, stop.max_iterations)
+            converges, verdict = _verdict(rho, sig, J, stop.tolerance, stop.J_factor)
+            if clipped and converges:
+                converges, verdict = False, (
+                    f"does not reach J < {stop.tolerance:g}: the reference needs more than "
+                    f"the input limit at {_count(clipped, 'sample')} (not realizable), "
+                    "where the error cannot vanish")
+        out.append(PhaseCheck(phase.name, " & ".join(describe(u) for u in ups),
+                              condition_11(ups, trial, exp), rho, sig, J, converges, verdict))
+        du0 = None
+    return out
+
+
+def _verdict(rho: float, sig: float, J: np.ndarray | None, tol: float,
+             J_factor: float) -> tuple[bool, str]:
+    how = "monotonically" if sig < 1.0 else "not monotonically"
+    if rho > 1.0 + 1e-9:
+        return False, f"fails: spectral radius {fmt(rho)} > 1, the iteration diverges"
+    if J is None:
+        return rho < 1.0, f"spectral radius {fmt(rho)}, ||T|| = {fmt(sig)} ({how})"
+    blown = np.flatnonzero(~(J <= J_factor * max(J[0], tol)))
+    if blown.size:
+        return False, (f"fails: the predicted J exceeds J_factor J_0 at iteration "
+                       f"{blown[0]} (transient growth; spectral radius {fmt(rho)})")
+    reached = np.flatnonzero(J < tol)
+    if reached.size:
+        return True, (f"converges ({how}): predicted J < {tol:g} after "
+                      f"{_count(reached[0], 'iteration')}")
+    return False, (f"too slow: predicted J after {_count(len(J) - 1, 'iteration')} is {J[-1]:.3g} "
+                   f">= {tol:g} (spectral radius {fmt(rho)})")
+
+
+def fmt(x: float) -> str:
+    """3 significant digits, or enough to tell a number close to 1 from 1."""
+    return f"{x:.3g}" if abs(x - 1.0) > 1e-3 else f"{x:.10f}".rstrip("0").rstrip(".")
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"

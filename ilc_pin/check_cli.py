@@ -1,0 +1,62 @@
+"""`ilc-pin check CONFIG`: predict convergence before any trial (see `check.py`)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "check", help="predict whether learning converges, before any trial",
+        description="Evaluate, along the reference and with the learner's model only, the "
+        "paper's condition (11) for the configured operators and the lifted iteration "
+        "matrix of the closed-loop linearization (spectral radius: asymptotic convergence; "
+        "largest singular value: monotonic convergence), then print a verdict. Exit code "
+        "0 if every phase is predicted to converge, 1 if not.")
+    p.add_argument("config", help="YAML experiment config")
+    p.add_argument("--max-size", type=int, default=None,
+                   help="largest N*nv for which the lifted matrices are formed "
+                   "(default 3000)")
+    p.set_defaults(func=cmd_check)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from .check import MAX_LIFTED, check, fmt
+    from .config import load_config
+    from .experiment import build_experiment
+
+    cfg = load_config(Path(args.config))
+    exp = build_experiment(cfg)
+    N, nv = cfg.time.N, exp.robot.nv
+    print(f"{cfg.name}: {exp.robot.name} ({nv} joints), N = {N} samples; along the "
+          "reference, learner's model only")
+    results = check(exp, args.max_size or MAX_LIFTED)
+    t = exp.runner.t
+    for c in results:
+        print(f"phase '{c.phase}': {c.updates or 'no updates'}")
+        if c.rho_k is not None:
+            k_max, bad = int(np.argmax(c.rho_k)), int(np.count_nonzero(c.rho_k >= 1.0))
+            print(f"  condition (11) rho_k = ||I - L_k G_k Phi_k||: min {fmt(c.rho_k.min())}, "
+                  f"max {fmt(c.rho_k.max())} (k = {k_max}, t = {t[k_max]:.3f} s); "
+                  f"violated (>= 1) at {bad} of {N} samples"
+                  + (f", first k = {int(np.argmax(c.rho_k >= 1.0))}" if bad else ""))
+        elif c.updates:
+            print("  condition (11): n/a (the update has no local gain L_k)")
+        if c.spectral_radius is not None:
+            print(f"  lifted iteration matrix T ({N * nv} x {N * nv}): spectral radius "
+                  f"{fmt(c.spectral_radius)} (asymptotic: "
+                  f"{'converges' if c.spectral_radius < 1 else 'does not converge'}), "
+                  f"largest singular value {fmt(c.sigma_max)} (monotonic: "
+                  f"{'yes' if c.sigma_max < 1 else 'no'})")
+        if c.J_pred is not None:
+            shown = ", ".join(f"{i}: {c.J_pred[i]:.3g}" for i in _milestones(len(c.J_pred)))
+            print(f"  predicted J by iteration (linear model): {shown}")
+        print(f"  verdict: {c.verdict}")
+    return 0 if all(c.converges is not False for c in results) else 1
+
+
+def _milestones(n: int) -> list[int]:
+    return sorted({i for i in (0, 1, 2, 5, 10, 20, 50, n - 1) if i < n})

@@ -1,0 +1,120 @@
+"""`ilc-pin check` predicts, before any trial, what the learning runs then do."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from types import SimpleNamespace
+
+from noilc_helpers import NOILC, PAPER, PlanarTaskOutput, config, config_data
+from ilc_pin.check import (check, iteration_matrix, reference_states, reference_trial,
+                           spectral_radius)
+from ilc_pin.cli import main
+from ilc_pin.config import load_config
+from ilc_pin.experiment import build_experiment
+from ilc_pin.learning.linearization import Linearizer
+from ilc_pin.reference import Circle
+from ilc_pin.robot import load_robot
+
+LEARNING = ["ex1a_law1a", "ex1b_law1a", "ex1b_law1a_const_inertia", "ex1b_law1a_law2b",
+            "ex1b_law2a", "ex1b_law2b", "ex1b_law2c", "ex1c_step_law2b"]
+
+
+def run_and_check(path, tmp_path):
+    cfg = load_config(path)
+    [result] = check(build_experiment(cfg))
+    summary = build_experiment(cfg).loop.run(tmp_path, cfg.resolved())
+    return result, summary
+
+
+@pytest.mark.parametrize("name, converges", [("ex1b_law2a", False), ("ex1b_law2b", True)])
+def test_the_verdict_for_laws_2a_and_2b_is_what_the_runs_do(name, converges, tmp_path) -> None:
+    result, summary = run_and_check(PAPER / f"{name}.yaml", tmp_path)
+    assert result.converges is converges
+    assert summary["stop_reason"] == ("converged" if converges else "diverged")
+
+
+@pytest.mark.parametrize("name", LEARNING)
+def test_the_verdict_agrees_with_the_run_for_every_paper_config(name, tmp_path) -> None:
+    result, summary = run_and_check(PAPER / f"{name}.yaml", tmp_path)
+    assert result.converges is (summary["stop_reason"] == "converged"), result.verdict
+
+
+def test_law_2a_converges_asymptotically_but_not_monotonically() -> None:
+    [result] = check(build_experiment(load_config(PAPER / "ex1b_law2a.yaml")))
+    assert np.abs(result.rho_k).max() < 1e-12  # condition (11) holds with rho = 0
+    assert result.spectral_radius < 1.0 < 10.0 < result.sigma_max
+    assert "transient growth" in result.verdict
+
+
+def test_condition_11_for_operator_b_lies_in_the_range_the_paper_quotes() -> None:
+    [result] = check(build_experiment(load_config(PAPER / "ex1b_law2b.yaml")))
+    assert 0.83 < result.rho_k.min() and result.rho_k.max() < 0.96  # paper: 0.83 .. 0.96
+
+
+def test_spectral_radius_of_a_block_triangular_matrix_is_that_of_its_diagonal_blocks(
+) -> None:
+    rng = np.random.default_rng(4)
+    T = np.tril(rng.normal(scale=0.1, size=(20, 20)))  # well conditioned: eigvals reliable
+    T[np.triu_indices(20, 1)] = 0.0
+    for k in range(0, 20, 2):
+        T[k:k + 2, k:k + 2] = rng.normal(size=(2, 2))
+    assert np.isclose(spectral_radius(T, 2), np.abs(np.linalg.eigvals(T)).max(), rtol=1e-9)
+    full = T + 1e-3 * rng.normal(size=T.shape)  # not triangular: the full eigensolver
+    assert np.isclose(spectral_radius(full, 2), np.abs(np.linalg.eigvals(full)).max())
+
+
+def test_the_iteration_matrix_of_a_causal_law_is_block_lower_triangular() -> None:
+    exp = build_experiment(load_config(PAPER / "ex1b_law1a.yaml"))
+    trial = reference_trial(exp)
+    lin = Linearizer(exp.learner).along(trial.q, trial.v, trial.u, trial.u_ff)
+    T, _ = iteration_matrix(list(exp.loop.phases[0].updates), trial, lin)
+    assert np.all(np.triu(T, 2) == 0.0)
+    blocks = T.reshape(100, 2, 100, 2)[np.arange(100), :, np.arange(100), :]
+    # Law 1 weighs e_{k+1} by 1/2, and the pseudoinverse inverts the one-step response.
+    assert np.isclose(spectral_radius(T, 2), 0.5, atol=0.02)
+    assert np.abs(np.linalg.eigvals(blocks)).max() == spectral_radius(T, 2)
+
+
+def test_norm_optimal_iteration_matrix_contracts_monotonically() -> None:
+    [result] = check(build_experiment(load_config(NOILC / "ex1b_noilc.yaml")))
+    assert result.rho_k is None  # no local gain L_k
+    assert result.sigma_max < 1.0 and np.isclose(result.spectral_radius, result.sigma_max)
+    assert result.converges and result.J_pred[1] < 1e-4
+
+
+def test_the_q_filter_enters_the_iteration_matrix() -> None:
+    data = config_data(PAPER / "ex1b_law2b.yaml")
+    plain = check(build_experiment(config(data)))[0]
+    data["learning"]["q_filter"] = {"cutoff_hz": 10.0}
+    filtered = check(build_experiment(config(data)))[0]
+    assert filtered.spectral_radius != pytest.approx(plain.spectral_radius, rel=1e-6)
+
+
+def test_cli_check_prints_the_numbers_and_exits_by_verdict(capsys) -> None:
+    assert main(["check", str(PAPER / "ex1b_law2a.yaml")]) == 1
+    out = capsys.readouterr().out
+    assert "condition (11)" in out and "spectral radius" in out
+    assert "largest singular value" in out and "verdict: fails" in out
+    assert main(["check", str(PAPER / "ex1b_law2b.yaml")]) == 0
+    assert "verdict: converges" in capsys.readouterr().out
+
+
+def test_cli_check_skips_the_lifted_analysis_above_max_size(capsys) -> None:
+    assert main(["check", str(PAPER / "ex1b_law2b.yaml"), "--max-size", "100"]) == 0
+    assert "lifted analysis skipped" in capsys.readouterr().out
+
+
+def test_task_space_reference_states_follow_the_reference_by_inverse_kinematics() -> None:
+    robot = load_robot("planar_3link", gravity=None)
+    output = PlanarTaskOutput(robot, "ee")
+    q0 = np.array([np.pi / 3, -2 * np.pi / 3, 2 * np.pi / 3])  # the paper's Example 2
+    dt, t = 0.02, np.arange(151) * 0.02
+    r = Circle(output.measure(q0, np.zeros(3))[:2], 0.25, 2 * np.pi).sample(t)
+    exp = SimpleNamespace(output=output, runner=SimpleNamespace(r=r, q0=q0),
+                          config=SimpleNamespace(time=SimpleNamespace(dt=dt)))
+    q, v = reference_states(exp)
+    p = np.array([output.measure(qk, vk) for qk, vk in zip(q, v)])
+    np.testing.assert_allclose(p, r, rtol=0, atol=1e-9)
+    assert np.abs(np.diff(q, axis=0)).max() < 0.1  # a continuous joint path [rad per step]
