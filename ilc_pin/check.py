@@ -18,13 +18,15 @@ Predictions from the learner's model only (never the plant's):
 
 Verdict: "fails" if rho(T) > 1 or the predicted J exceeds the run's divergence rule
 (J > J_factor J_0); "converges" if the predicted J falls below the tolerance within n
-iterations (monotonically if ||T||_2 < 1); otherwise "too slow". Phases after the first
-start from an unknown feedforward: they get rho(T) and ||T||_2 only.
+iterations (monotonically if ||T||_2 < 1); otherwise "too slow". A phase with a fixed
+number of updates only has to not fail; the next phase starts from the predicted input
+error where this one ends.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -43,8 +45,8 @@ MAX_LIFTED = 3000
 @dataclass(frozen=True)
 class PhaseCheck:
     """The predictions for one phase. rho_k: condition (11) per sample, shape (N,), or None
-    when an update has no local gain L_k (norm-optimal); J_pred: predicted J_0..J_n (first
-    phase only); lifted numbers None when the lifted analysis was skipped."""
+    when an update has no local gain L_k (norm-optimal); J_pred: predicted J_0..J_n of
+    the phase; lifted numbers None when the lifted analysis was skipped."""
 
     phase: str
     updates: str
@@ -119,7 +121,8 @@ def lifted_update(update: Update, trial: Trial) -> np.ndarray:
 
 
 def iteration_matrix(updates: list[Update], trial: Trial, lin: Linearization,
-                     q_filter=None) -> tuple[np.ndarray, np.ndarray]:
+                     q_filter: Callable[[np.ndarray], np.ndarray] | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
     """(T, G): T = Q_f (I - L_bar G), shape (N nv, N nv); G the lifted linearization with a
     zero block row for e_0 (no input reaches it), shape ((N+1) 2m, N nv)."""
     N, nv = trial.u_ff.shape
@@ -177,51 +180,70 @@ def check(exp: Experiment, max_lifted: int = MAX_LIFTED) -> list[PhaseCheck]:
     lin = Linearizer(exp.learner).along(trial.q, trial.v, trial.u, trial.u_ff)
     stop = exp.config.stop
     u_ff0 = exp.loop.u_ff0 if exp.loop.u_ff0 is not None else np.zeros_like(trial.u_ff)
-    du0: np.ndarray | None = u_ff0 - trial.u_ff
+    du: np.ndarray | None = (u_ff0 - trial.u_ff).ravel()  # input error entering a phase
     clipped = int(np.count_nonzero(np.any(trial.u != trial.u_ff, axis=1)))
+    budget, J_run0 = stop.max_iterations, None
     out = []
     for phase in exp.loop.phases:
         ups = list(phase.updates)
+        tol = stop.tolerance if phase.iterations is None else None
+        n = budget if tol is not None else min(phase.iterations, budget)
         rho = sig = J = converges = None
         if not ups:
             verdict = "no learning updates: nothing to converge"
+            if tol is None:  # its trials still count against max_iterations
+                budget -= n
         elif trial.u.size > max_lifted:
             verdict = (f"lifted analysis skipped (N nv = {trial.u.size} > {max_lifted}; "
                        "raise --max-size)")
+            du = None
         else:
             T, G = iteration_matrix(ups, trial, lin, exp.loop.q_filter)
             rho, sig = spectral_radius(T, exp.learner.nv), float(np.linalg.norm(T, 2))
-            if du0 is not None:
-                J = predicted_J(T, G, du0, trial.t, stop.max_iterations)
-            converges, verdict = _verdict(rho, sig, J, stop.tolerance, stop.J_factor)
-            if clipped and converges:
+            if du is not None:
+                J = predicted_J(T, G, du, trial.t, n)
+                J_run0 = J[0] if J_run0 is None else J_run0
+            converges, verdict = _verdict(rho, sig, J, tol, stop.J_factor * max(
+                J_run0 or 0.0, stop.tolerance))
+            if clipped and converges and tol is not None:
                 converges, verdict = False, (
-                    f"does not reach J < {stop.tolerance:g}: the reference needs more than "
-                    f"the input limit at {_count(clipped, 'sample')} (not realizable), "
-                    "where the error cannot vanish")
+                    f"does not reach J < {tol:g}: the reference needs more than the input "
+                    f"limit at {_count(clipped, 'sample')} (not realizable), where the error "
+                    "cannot vanish")
+            if du is not None and converges:  # where the next phase starts
+                end = n if tol is None else int(np.flatnonzero(J < tol)[0])
+                for _ in range(end):
+                    du = T @ du
+                budget -= end
+            else:
+                du = None
         out.append(PhaseCheck(phase.name, " & ".join(describe(u) for u in ups),
                               condition_11(ups, trial, exp), rho, sig, J, converges, verdict))
-        du0 = None
     return out
 
 
-def _verdict(rho: float, sig: float, J: np.ndarray | None, tol: float,
-             J_factor: float) -> tuple[bool, str]:
+def _verdict(rho: float, sig: float, J: np.ndarray | None, tol: float | None,
+             J_max: float) -> tuple[bool, str]:
+    """tol: the phase's tolerance, or None for a phase with a fixed number of updates;
+    J_max: the divergence rule's bound on J."""
     how = "monotonically" if sig < 1.0 else "not monotonically"
     if rho > 1.0 + 1e-9:
         return False, f"fails: spectral radius {fmt(rho)} > 1, the iteration diverges"
     if J is None:
         return rho < 1.0, f"spectral radius {fmt(rho)}, ||T|| = {fmt(sig)} ({how})"
-    blown = np.flatnonzero(~(J <= J_factor * max(J[0], tol)))
+    blown = np.flatnonzero(~(J <= J_max))
     if blown.size:
         return False, (f"fails: the predicted J exceeds J_factor J_0 at iteration "
                        f"{blown[0]} (transient growth; spectral radius {fmt(rho)})")
+    if tol is None:
+        return True, (f"runs its {_count(len(J) - 1, 'iteration')} ({how}): predicted J "
+                      f"{J[0]:.3g} -> {J[-1]:.3g}")
     reached = np.flatnonzero(J < tol)
     if reached.size:
         return True, (f"converges ({how}): predicted J < {tol:g} after "
                       f"{_count(reached[0], 'iteration')}")
-    return False, (f"too slow: predicted J after {_count(len(J) - 1, 'iteration')} is {J[-1]:.3g} "
-                   f">= {tol:g} (spectral radius {fmt(rho)})")
+    return False, (f"too slow: predicted J after {_count(len(J) - 1, 'iteration')} is "
+                   f"{J[-1]:.3g} >= {tol:g} (spectral radius {fmt(rho)})")
 
 
 def fmt(x: float) -> str:

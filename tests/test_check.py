@@ -118,3 +118,14 @@ def test_task_space_reference_states_follow_the_reference_by_inverse_kinematics(
     p = np.array([output.measure(qk, vk) for qk, vk in zip(q, v)])
     np.testing.assert_allclose(p, r, rtol=0, atol=1e-9)
     assert np.abs(np.diff(q, axis=0)).max() < 0.1  # a continuous joint path [rad per step]
+
+
+def test_a_phase_with_fixed_updates_hands_its_predicted_error_to_the_next_phase() -> None:
+    data = config_data(PAPER / "ex1b_law2b.yaml")
+    data["learning"]["phases"] = [
+        {"name": "warm-up", "iterations": 4},
+        {"name": "tracking", "updates": [{"law": 1, "operator": "a"}]}]
+    first, second = check(build_experiment(config(data)))
+    assert len(first.J_pred) == 5 and first.converges and "runs its 4 iterations" in first.verdict
+    assert second.J_pred[0] == pytest.approx(first.J_pred[-1], rel=1e-12)
+    assert len(second.J_pred) == 50 - 4 + 1  # max_iterations counts the updates of both
