@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import difflib
 import math
+import types
 import typing
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import yaml
 from pydantic import (BaseModel, ConfigDict, Field, NonNegativeFloat, PositiveFloat,
-                      PositiveInt, ValidationError, model_validator)
+                      PlainValidator, PositiveInt, ValidationError, model_validator)
 
 from .errors import ConfigError
 from .robot import known_robot_names
@@ -231,25 +232,109 @@ class RedundancyCfg(Strict):
         return self
 
 
+class NormOptimalCfg(Strict):
+    """Norm-optimal ILC (learning/norm_optimal.py): minimise ||e_{i+1}||_Q^2 +
+    ||u_{i+1} - u_i||_R^2 + ||u_{i+1}||_S^2 on the linearization along the last trial.
+    Q: (2m x 2m) >= 0, R: (nv x nv) > 0, S: (nv x nv) >= 0 (each a number, a diagonal or a
+    matrix); solver: riccati (O(N), default) or lifted (dense, O(N^3))."""
+
+    law: Literal["norm_optimal"]
+    Q: Gain
+    R: Gain
+    S: Gain = 0.0
+    solver: Literal["riccati", "lifted"] = "riccati"
+
+
+UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg], Field(discriminator="law")]
+
+
+class QFilterCfg(Strict):
+    """Zero-phase low-pass (Butterworth, forward-backward) on the updated feedforward."""
+
+    cutoff_hz: PositiveFloat
+    order: Annotated[int, Field(ge=1, le=8)] = 2
+
+
 class PhaseCfg(Strict):
     """A phase of the run: `iterations` updates (or, if omitted, until J < tolerance).
     updates default to learning.updates; redundancy adds a gradient-projection term."""
 
     name: str
-    updates: list[UpdateCfg] | None = None
+    updates: list[UpdateItem] | None = None
     iterations: PositiveInt | None = None
     redundancy: RedundancyCfg | None = None
 
 
 class LearningCfg(Strict):
     """updates: summed each iteration (e.g. 1.a & 2.b). initial_u_ff: a .npy file of shape
-    (N, nv) for trial 0 (default zeros)."""
+    (N, nv) for trial 0 (default zeros). q_filter: u_ff^{i+1} = Q(u_ff^i + sum of updates)."""
 
-    updates: list[UpdateCfg] = []
+    updates: list[UpdateItem] = []
     law1_boundary: Literal["one_sided", "repeat"] = "one_sided"
     redundancy: RedundancyCfg | None = None
     phases: list[PhaseCfg] | None = None
     initial_u_ff: str | None = None
+    q_filter: QFilterCfg | None = None
+
+
+def _non_negative(value: Any) -> float | list[float]:
+    values = value if isinstance(value, list) else [value]
+    if not values or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                             for x in values):
+        raise ValueError("expected a number or a list of numbers")
+    if min(values) < 0:
+        raise ValueError("must be >= 0 (a standard deviation)")
+    return [float(x) for x in values] if isinstance(value, list) else float(value)
+
+
+PerJoint = Annotated[Any, PlainValidator(_non_negative)]
+"""One non-negative value for every joint, or one per joint (shape checked at build)."""
+
+
+class NoiseCfg(Strict):
+    """Gaussian measurement noise on q [rad] and q_dot [rad/s] (standard deviations)."""
+
+    q_std: PerJoint = 0.0
+    v_std: PerJoint = 0.0
+
+
+class InitialErrorCfg(Strict):
+    """Plant initial state = nominal + offset (every trial) + Gaussian (new each trial)."""
+
+    q: list[float] | None = None
+    v: list[float] | None = None
+    q_std: PerJoint = 0.0
+    v_std: PerJoint = 0.0
+
+
+class RepeatingDisturbanceCfg(Strict):
+    """d(t) = constant + amplitude sin(2 pi frequency_hz t + phase) [N m], every trial."""
+
+    constant: list[float] | None = None
+    amplitude: list[float] | None = None
+    frequency_hz: NonNegativeFloat = 0.0
+    phase: float = 0.0
+
+
+class NonRepeatingDisturbanceCfg(Strict):
+    """White Gaussian torque [N m], held over each sample, new in every trial."""
+
+    std: PerJoint
+
+
+class DisturbanceCfg(Strict):
+    repeating: RepeatingDisturbanceCfg | None = None
+    non_repeating: NonRepeatingDisturbanceCfg | None = None
+
+
+class ConditionsCfg(Strict):
+    """Non-ideal conditions of the plant (the learner's model knows none of them). Random
+    parts are drawn from (seed, trial index): a resumed run sees the same values."""
+
+    seed: Annotated[int, Field(ge=0)] = 0
+    noise: NoiseCfg | None = None
+    initial_error: InitialErrorCfg | None = None
+    disturbance: DisturbanceCfg | None = None
 
 
 class StopCfg(Strict):
@@ -287,6 +372,7 @@ class Config(Strict):
     feedback: FeedbackCfg = FeedbackCfg()
     saturation: SaturationCfg | None = None
     learning: LearningCfg = LearningCfg()
+    conditions: ConditionsCfg | None = None
     stop: StopCfg = StopCfg()
     paper: PaperCfg | None = None
 
@@ -309,6 +395,10 @@ def _fields_at(loc: tuple[Any, ...]) -> tuple[str, list[str]]:
     node: Any = Config
     path: list[Any] = []
     for part in loc:
+        tagged = _tagged_member(node, part)
+        if tagged is not None:  # a discriminated union's tag, e.g. 'circle' or law 1
+            node = tagged
+            continue
         node = _unwrap(node, part)
         if isinstance(part, str) and isinstance(node, type) and issubclass(node, BaseModel) \
                 and part in node.model_fields:
@@ -323,13 +413,30 @@ def _fields_at(loc: tuple[Any, ...]) -> tuple[str, list[str]]:
     return _format_loc(tuple(path)), keys
 
 
+_UNIONS = (Union, types.UnionType)
+
+
+def _tagged_member(node: Any, tag: Any) -> Any:
+    """The member of a discriminated union (on `type` or `law`) whose tag is `tag`, or None."""
+    if typing.get_origin(node) is Annotated:
+        node = typing.get_args(node)[0]
+    if typing.get_origin(node) not in _UNIONS:
+        return None
+    for member in typing.get_args(node):
+        if isinstance(member, type) and issubclass(member, BaseModel) and any(
+                key in member.model_fields and tag in typing.get_args(
+                    member.model_fields[key].annotation) for key in ("type", "law")):
+            return member
+    return None
+
+
 def _unwrap(node: Any, tag: Any) -> Any:
     """Strip Optional/Annotated/list; pick the union member matching a discriminator tag."""
     for _ in range(5):
         origin = typing.get_origin(node)
         if origin is Annotated:
             node = typing.get_args(node)[0]
-        elif origin is Union or str(origin) == "types.UnionType":
+        elif origin in _UNIONS:
             members = [a for a in typing.get_args(node) if a is not type(None)]
             models = [a for a in members if isinstance(a, type) and issubclass(a, BaseModel)]
             match = [a for a in models if "type" in a.model_fields

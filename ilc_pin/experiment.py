@@ -10,13 +10,16 @@ from typing import Any
 
 import numpy as np
 
-from .config import Config, Gain, RedundancyCfg, RobotCfg, UpdateCfg
-from .errors import ConfigError
+from .conditions import build_conditions
+from .config import Config, Gain, NormOptimalCfg, RedundancyCfg, RobotCfg, UpdateCfg
+from .errors import ConfigError, RobotError
 from .feedback import PD, Feedback, NoFeedback, TaskPD, VelocityDamping
 from .learning import (ConstantGain, LawUpdate, LearnerModel, Pseudoinverse,
                        SteepestDescent)
 from .learning.base import Update
 from .learning.laws import Law1, Law2
+from .learning.norm_optimal import NormOptimal
+from .learning.qfilter import QFilter
 from .loop import LearningLoop, Phase, StopRule
 from .outputs import JointOutput, OutputMap
 from .plant import KinematicPlant, Plant, TorquePlant
@@ -47,13 +50,18 @@ def vector(value: list[float] | None, n: int, path: str) -> np.ndarray:
     return a
 
 
-def build_robot(cfg: RobotCfg) -> Robot:
-    """A fresh Robot (own pin.Model) from a robot section."""
-    return load_robot(
-        cfg.source, gravity=cfg.gravity, locked_joints=cfg.locked_joints,
-        inertia_overrides=[InertiaOverride(i.link, i.scale, i.mass) for i in cfg.inertia],
-        payloads=[Payload(p.frame, p.mass, p.offset) for p in cfg.payloads],
-        damping=cfg.damping)
+def build_robot(cfg: RobotCfg, path: str = "robot") -> Robot:
+    """A fresh Robot (own pin.Model) from a robot section at config path `path`."""
+    try:
+        return load_robot(
+            cfg.source, gravity=cfg.gravity, locked_joints=cfg.locked_joints,
+            inertia_overrides=[InertiaOverride(i.link, i.scale, i.mass) for i in cfg.inertia],
+            payloads=[Payload(p.frame, p.mass, p.offset) for p in cfg.payloads],
+            damping=cfg.damping)
+    except RobotError as exc:
+        if exc.field is None:
+            raise
+        raise ConfigError(f"'{path}.{exc.field}': {exc}") from None
 
 
 @dataclass
@@ -68,6 +76,7 @@ class Experiment:
     feedback: Feedback
     runner: TrialRunner
     loop: LearningLoop
+    learner: LearnerModel | None = None
 
     @property
     def resolved_config(self) -> dict[str, Any]:
@@ -119,9 +128,13 @@ def build_feedback(cfg: Config, nv: int, output: OutputMap, q0: np.ndarray) -> F
     return VelocityDamping(gain_matrix(fb.Kv, nv, nv, "feedback.Kv"))
 
 
-def build_update(u: UpdateCfg, path: str, learner: LearnerModel, boundary: str,
-                 q0: np.ndarray) -> Update:
+def build_update(u: UpdateCfg | NormOptimalCfg, path: str, learner: LearnerModel,
+                 boundary: str, q0: np.ndarray) -> Update:
     nv, ny = learner.nv, learner.output.ny
+    if isinstance(u, NormOptimalCfg):
+        return NormOptimal(learner, weight(u.Q, ny, f"{path}.Q", definite=False),
+                           weight(u.R, nv, f"{path}.R", definite=True),
+                           weight(u.S, nv, f"{path}.S", definite=False), u.solver)
     law = Law1(boundary) if u.law == 1 else Law2()
     if u.operator == "a":
         op: Any = Pseudoinverse(learner, u.constant_inertia, u.damping)
@@ -140,6 +153,33 @@ def build_update(u: UpdateCfg, path: str, learner: LearnerModel, boundary: str,
     else:
         op = SteepestDescent(learner, gain_matrix(u.Q, ny, ny, f"{path}.Q"))
     return LawUpdate(law, op)
+
+
+def weight(value: Gain, n: int, path: str, definite: bool) -> np.ndarray:
+    """A symmetric weight matrix, shape (n, n): positive definite or semidefinite."""
+    W = gain_matrix(value, n, n, path)
+    tol = 1e-12 * max(1.0, np.abs(W).max())
+    if not np.allclose(W, W.T, rtol=0.0, atol=tol):
+        raise ConfigError(f"'{path}': a weight matrix must be symmetric, got {value!r}")
+    low = float(np.linalg.eigvalsh(W).min())
+    if low < -tol or (definite and low <= 0.0):
+        kind = "positive definite" if definite else "positive semidefinite"
+        raise ConfigError(f"'{path}': must be {kind}; its smallest eigenvalue is {low:.3g}")
+    return W
+
+
+def build_q_filter(cfg: Config) -> QFilter | None:
+    qf = cfg.learning.q_filter
+    if qf is None:
+        return None
+    try:
+        q_filter = QFilter(qf.cutoff_hz, qf.order, cfg.time.dt)
+    except ValueError as exc:
+        raise ConfigError(f"'learning.q_filter.cutoff_hz': {exc}") from None
+    if cfg.time.N < q_filter.min_samples:
+        raise ConfigError(f"'learning.q_filter': N = {cfg.time.N} samples is too short for "
+                          f"order {qf.order} (needs {q_filter.min_samples}); lower the order")
+    return q_filter
 
 
 def build_redundancy(r: RedundancyCfg, path: str, learner: LearnerModel) -> Update:
@@ -187,7 +227,8 @@ def build_plant(cfg: Config, nv: int) -> Plant:
         if np.count_nonzero(D - np.diag(np.diag(D))):
             raise ConfigError("'plant.damping': the kinematic plant takes a diagonal D")
         return KinematicPlant(nv, cfg.time.dt, np.diag(D))
-    plant_robot = build_robot(cfg.plant.robot or cfg.robot)  # its own model, never shared
+    plant_robot = build_robot(cfg.plant.robot or cfg.robot,  # its own model, never shared
+                              "plant.robot" if cfg.plant.robot else "robot")
     if plant_robot.nv != nv:
         raise ConfigError(f"'plant.robot' has {plant_robot.nv} joints but the learner's robot "
                           f"has {nv}; they must match")
@@ -240,17 +281,21 @@ def build_experiment(cfg: Config) -> Experiment:
     v0 = (output.initial_velocity(q0, r[0, output.m:])
           if cfg.initial_state.velocity == "on_reference" else np.zeros(nv))
     plant = build_plant(cfg, nv)
-    learner = LearnerModel(robot if cfg.plant.type == "torque" else None, output, cfg.time.dt, nv)
     feedback = build_feedback(cfg, nv, output, q0)
-    runner = TrialRunner(plant, output, feedback, t, r, q0, v0, u_limit(cfg, robot),
-                         cfg.stop.state_limit)
+    limit = u_limit(cfg, robot)
+    learner = LearnerModel(robot if cfg.plant.type == "torque" else None, output, cfg.time.dt,
+                           nv, feedback, limit)
+    conditions = (build_conditions(cfg.conditions, robot.nq, nv, t) if cfg.conditions
+                  else None)
+    runner = TrialRunner(plant, output, feedback, t, r, q0, v0, limit, cfg.stop.state_limit,
+                         conditions)
     s = cfg.stop
     loop = LearningLoop(runner, build_phases(cfg, learner, q0),
                         StopRule(s.tolerance, s.max_iterations, s.patience, s.min_improvement,
                                  s.J_factor),
                         initial_u_ff(cfg, cfg.time.N, nv),
-                        getattr(output, "summary_extras", None))
-    return Experiment(cfg, robot, plant, output, reference, feedback, runner, loop)
+                        getattr(output, "summary_extras", None), build_q_filter(cfg))
+    return Experiment(cfg, robot, plant, output, reference, feedback, runner, loop, learner)
 
 
 def _initial_q(cfg: Config, robot: Robot) -> np.ndarray:

@@ -19,13 +19,14 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from . import results
-from .errors import ResultsError
+from .errors import LinearizationError, ResultsError
 from .learning.base import Update
 from .trial import Trial, TrialRunner
 
 log = logging.getLogger(__name__)
 
-STOP_REASONS = ("converged", "max_iterations", "diverged", "no_improvement", "singular")
+STOP_REASONS = ("converged", "max_iterations", "diverged", "no_improvement", "singular",
+                "linearization_failed")
 
 
 @dataclass(frozen=True)
@@ -63,13 +64,15 @@ class Progress:
 
 @dataclass
 class LearningLoop:
-    """Everything needed to learn: the trial runner, the phases, the stop rule."""
+    """Everything needed to learn: the trial runner, the phases, the stop rule, and an
+    optional Q-filter applied to each updated feedforward (`learning/qfilter.py`)."""
 
     runner: TrialRunner
     phases: Sequence[Phase]
     stop: StopRule = field(default_factory=StopRule)
     u_ff0: np.ndarray | None = None
     summary_extras: Callable[[list[Trial], "LearningLoop"], dict[str, Any]] | None = None
+    q_filter: Callable[[np.ndarray], np.ndarray] | None = None
 
     def run(self, out_dir: Path, config: dict[str, Any], resume: bool = False,
             on_trial: Callable[[Progress], None] | None = None) -> dict[str, Any]:
@@ -82,12 +85,18 @@ class LearningLoop:
         trials = self._prepare(out_dir, config, resume)
         start = time.perf_counter()
         reason: str | None = None
+        detail: str | None = None
         if trials:
             reason = self._decide(trials)[0]
         try:
             while reason is None:
                 if trials:
-                    phase, u_ff = self._next_input(trials)
+                    try:
+                        phase, u_ff = self._next_input(trials)
+                    except LinearizationError as exc:  # an outcome, like divergence
+                        log.warning("stopping after trial %d: %s", len(trials) - 1, exc)
+                        reason, detail = "linearization_failed", str(exc)
+                        break
                 else:
                     phase, u_ff = self.phases[0].name, self._initial_u_ff()
                 trial = self.runner.run(len(trials), u_ff, phase)
@@ -100,7 +109,7 @@ class LearningLoop:
         except KeyboardInterrupt:
             self._write_summary(out_dir, trials, "interrupted")
             raise
-        return self._write_summary(out_dir, trials, reason)
+        return self._write_summary(out_dir, trials, reason, detail)
 
     # ---- pieces ----------------------------------------------------------------------
     def _initial_u_ff(self) -> np.ndarray:
@@ -159,9 +168,12 @@ class LearningLoop:
         u_ff = last.u_ff.copy()
         for update in phase.updates:
             u_ff += update.delta(last)
+        if self.q_filter is not None:
+            u_ff = self.q_filter(u_ff)
         return phase.name, u_ff
 
-    def _write_summary(self, out_dir: Path, trials: list[Trial], reason: str) -> dict[str, Any]:
+    def _write_summary(self, out_dir: Path, trials: list[Trial], reason: str,
+                       detail: str | None = None) -> dict[str, Any]:
         summary: dict[str, Any] = {
             "iterations": max(len(trials) - 1, 0),
             "J": [results.finite_or_none(t.J) for t in trials],
@@ -172,6 +184,8 @@ class LearningLoop:
                                             for t in trials])) if trials else None,
             "phases": [t.phase for t in trials],
         }
+        if detail is not None:
+            summary["stop_detail"] = detail
         if self.summary_extras is not None and trials:
             summary |= self.summary_extras(trials, self)
         results.write_json(out_dir / "summary.json", summary)

@@ -260,6 +260,23 @@ class Robot:
         """v_dot = M^-1 (tau - n(q, v)) by ABA with friction, shape (nv,) [rad/s^2]."""
         return pin.aba(self.model, self.data, q, v, tau - self.model.damping * v)
 
+    def forward_dynamics_derivatives(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray
+                                     ) -> tuple[np.ndarray, ...]:
+        """v_dot = ABA(q, v, tau - F v) at K points (time-major, each (K, nv)) and its
+        analytical Jacobians: returns v_dot (K, nv) and d v_dot / dq, / dv, / dtau
+        (each (K, nv, nv)); d/dtau = M^-1, and d/dv includes the friction term -M^-1 F."""
+        K, nv = q.shape
+        a, a_q = np.empty((K, nv)), np.empty((K, nv, nv))
+        a_v, a_tau = np.empty((K, nv, nv)), np.empty((K, nv, nv))
+        model, data, F = self.model, self.data, self.model.damping
+        tau_net = tau - F * v
+        derivatives = pin.computeABADerivatives
+        for k in range(K):  # one call per point: Pinocchio has no batched derivatives
+            a_q[k], a_v[k], a_tau[k] = derivatives(model, data, q[k], v[k], tau_net[k])
+            a[k] = data.ddq
+        a_v -= a_tau * F
+        return a, a_q, a_v, a_tau
+
     # ---- kinematics ------------------------------------------------------------------
     def frame_position(self, q: np.ndarray, frame: str) -> np.ndarray:
         """World position of `frame`, shape (3,) [m]."""
@@ -338,20 +355,23 @@ def _apply_changes(robot: Robot, overrides: Sequence[InertiaOverride],
 
         urdf = yourdfpy.URDF.load(str(robot.urdf_path), build_scene_graph=False,
                                   load_meshes=False)
-        for o in overrides:
+        for i, o in enumerate(overrides):
             link = urdf.link_map.get(o.link)
             if link is None or link.inertial is None:
                 links = [name for name, lk in urdf.link_map.items() if lk.inertial is not None]
                 raise RobotError(f"inertia override: link '{o.link}' has no inertial in "
-                                 f"'{robot.name}'; links with inertia: {', '.join(links)}")
+                                 f"'{robot.name}'; links with inertia: {', '.join(links)}",
+                                 f"inertia[{i}].link")
             scale = o.scale if o.scale is not None else (o.mass or 0.0) / link.inertial.mass
             _add_inertia(model, o.link, _link_inertia(link), scale - 1.0)
-    for p in payloads:
-        robot.frame_id(p.frame)
+    for i, p in enumerate(payloads):
+        if not model.existFrame(p.frame):
+            raise RobotError(f"payload frame '{p.frame}' not in robot '{robot.name}'; "
+                             f"frames: {', '.join(robot.frame_names)}", f"payloads[{i}].frame")
         _add_inertia(model, p.frame, pin.Inertia(p.mass, np.asarray(p.offset, float),
                                                  np.eye(3) * 1e-9), 1.0)
     for joint, value in damping.items():
         if not model.existJointName(joint):
             raise RobotError(f"damping: joint '{joint}' not in '{robot.name}'; joints: "
-                             f"{', '.join(robot.joint_names)}")
+                             f"{', '.join(robot.joint_names)}", f"damping.{joint}")
         model.damping[model.joints[model.getJointId(joint)].idx_v] = value

@@ -2,9 +2,13 @@
 
 from .base import LearnerModel, Update
 from .laws import Law, Law1, Law2, LawUpdate
+from .linearization import Linearization, Linearizer
+from .norm_optimal import NormOptimal
 from .operators import ConstantGain, Operator, Pseudoinverse, SteepestDescent
+from .qfilter import QFilter
 
 __all__ = [
-    "ConstantGain", "Law", "Law1", "Law2", "LawUpdate", "LearnerModel", "Operator",
-    "Pseudoinverse", "SteepestDescent", "Update",
+    "ConstantGain", "Law", "Law1", "Law2", "LawUpdate", "LearnerModel", "Linearization",
+    "Linearizer", "NormOptimal", "Operator", "Pseudoinverse", "QFilter", "SteepestDescent",
+    "Update",
 ]
