@@ -1,0 +1,107 @@
+"""Shared fixtures: result folders made once per session, and a real headless browser.
+
+Browser tests (`@pytest.mark.browser`) drive Debian's Chromium (/usr/bin/chromium) through
+Playwright; they are skipped, saying why, when it is missing. Every page opened through
+`open_page` records the URLs it requests (`page.requests`), and when a browser test fails
+each open page is saved as test-artifacts/<test>-<k>.png at the repository root.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+DATA = Path(__file__).resolve().parent / "data"
+ARTIFACTS = REPO / "test-artifacts"
+
+_open_pages: list[Any] = []
+
+
+# ---- result folders ------------------------------------------------------------------
+
+@pytest.fixture(scope="session")
+def made_run(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], Path]:
+    """made_run("planar_joint") runs tests/data/planar_joint.yaml once per session and
+    returns its result folder."""
+    from ilc_pin.cli import run_config
+
+    cache: dict[str, Path] = {}
+
+    def make(name: str) -> Path:
+        if name not in cache:
+            out = tmp_path_factory.mktemp("runs") / name
+            run_config(DATA / f"{name}.yaml", out, resume=False, echo=None)
+            cache[name] = out
+        return cache[name]
+
+    return make
+
+
+# ---- browser -------------------------------------------------------------------------
+
+@pytest.fixture(scope="session")
+def chromium() -> Iterator[Any]:
+    """A headless Chromium (Playwright Browser) for the whole session."""
+    from ilc_pin.viewer import browser as b
+
+    if not b.chromium_available():
+        pytest.skip(f"browser tests need Debian's Chromium at {b.CHROMIUM}: "
+                    "`apt-get install -y chromium` (Playwright's own download is not used)")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        pytest.skip("browser tests need Playwright: `pip install playwright` "
+                    "(no `playwright install`: the system Chromium is used)")
+    with sync_playwright() as p:
+        browser = b.launch(p)
+        yield browser
+        browser.close()
+
+
+@pytest.fixture(scope="session")
+def open_page(chromium: Any) -> Iterator[Callable[..., Any]]:
+    """open_page(url, offline=False, size=(640, 480)) -> a Playwright page at url, each
+    request URL (and websocket) it makes recorded in `page.requests`."""
+    contexts = []
+
+    def open_(url: str, offline: bool = False, size: tuple[int, int] = (640, 480)) -> Any:
+        context = chromium.new_context(viewport={"width": size[0], "height": size[1]},
+                                       offline=offline)
+        contexts.append(context)
+        page = context.new_page()
+        page.requests = []
+        page.on("request", lambda r: page.requests.append(r.url))
+        page.on("websocket", lambda ws: page.requests.append(ws.url))
+        _open_pages.append(page)
+        page.goto(url)
+        return page
+
+    yield open_
+    _open_pages.clear()
+    for c in contexts:
+        c.close()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[Any]) -> Iterator[None]:
+    outcome = yield
+    report = outcome.get_result()
+    if report.failed and item.get_closest_marker("browser") and _open_pages:
+        ARTIFACTS.mkdir(exist_ok=True)
+        stem = re.sub(r"[^\w.-]+", "_", item.nodeid)
+        for k, page in enumerate(_pages_of(item) or _open_pages):
+            try:
+                page.screenshot(path=str(ARTIFACTS / f"{stem}-{k}.png"))
+            except Exception:  # a closed or crashed page has nothing to show
+                pass
+
+
+def _pages_of(item: pytest.Item) -> list[Any]:
+    """The pages a test used: fixtures that are pages, or hold one as `.page`."""
+    values = getattr(item, "funcargs", {}).values()
+    pages = [getattr(v, "page", v) for v in values]
+    return [p for p in pages if any(p is q for q in _open_pages)]
