@@ -89,10 +89,11 @@ def describe(scene: Any) -> str:
 def cmd_view(args: argparse.Namespace) -> int:
     from .viewer import show
 
-    # A plain `kill` must also stop the server: turn SIGTERM into a normal exit.
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     live = show(args.result_dir, args.iterations, port=args.port, frame=args.frame,
                 speed=_speed(args.speed))
+    # A plain `kill` must also stop the server: SIGTERM exits through `finally`. (Were we
+    # killed with SIGKILL, the server notices that its parent is gone and exits.)
+    previous = signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
     try:
         print(describe(live.scene))
         if live.server.port != args.port:
@@ -107,6 +108,7 @@ def cmd_view(args: argparse.Namespace) -> int:
         return 0
     finally:
         live.close()
+        signal.signal(signal.SIGTERM, previous)
 
 
 def cmd_export_html(args: argparse.Namespace) -> int:

@@ -9,8 +9,9 @@ Scene tree (meshcat paths below /meshcat):
     ilc/paths/iteration_<i>        traced path of iteration i (red -> blue tubes)
 
 The whole /meshcat tree is shifted so that the middle of the paths is at the origin (the
-only point meshcat's camera can orbit). Animated nodes are the groups at these paths; meshes live in their `<object>` child, so a
-browser that connects late (and receives the animation before the meshes) still animates.
+only point meshcat's camera can orbit). Animated nodes are the groups at these paths; meshes
+live in their `<object>` child, so a browser that connects late (and receives the animation
+before the meshes) still animates.
 """
 
 from __future__ import annotations
@@ -19,12 +20,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import meshcat
-import meshcat.geometry as mg
+import warnings
+
 import numpy as np
 import pinocchio as pin
-from meshcat.animation import Animation
-from pinocchio.visualize import MeshcatVisualizer
+
+with warnings.catch_warnings():  # meshcat 0.3.2 imports pyzmq's deprecated zmq.eventloop
+    warnings.simplefilter("ignore", DeprecationWarning)
+    import meshcat
+    import meshcat.geometry as mg
+    from meshcat.animation import Animation
+    from pinocchio.visualize import MeshcatVisualizer
 
 from ..robot import Robot
 from .geometry import REFERENCE_RGB, frame_points, rgb_int, trace_colors, tube

@@ -10,16 +10,17 @@ from __future__ import annotations
 
 import base64
 import html
+import importlib.util
 import json
 import math
 from pathlib import Path
 from typing import Any
 
 import umsgpack
-from meshcat.servers.zmqserver import VIEWER_ROOT
 
 from .draw import ReplayScene
 from .geometry import REFERENCE_RGB
+from .server import ViewerError
 
 PAGE = """<!DOCTYPE html>
 <html>
@@ -86,9 +87,9 @@ def legend_html(scene: ReplayScene) -> str:
 def page(scene: ReplayScene) -> str:
     """The whole HTML page as text."""
     encoded = [base64.b64encode(umsgpack.packb(c)).decode("ascii") for c in scene.commands]
-    viewer_js = (Path(VIEWER_ROOT) / "main.min.js").read_text()
+    viewer_js = viewer_script().replace("</script", "<\\/script")
     return PAGE.format(title=html.escape(f"ilc-pin replay: {scene.replay.run.name}"),
-                       legend=legend_html(scene), viewer_js=viewer_js.replace("</script", "<\\/script"),
+                       legend=legend_html(scene), viewer_js=viewer_js,
                        meta=_js(replay_metadata(scene)), commands=_js(encoded))
 
 
@@ -98,6 +99,14 @@ def write_page(scene: ReplayScene, path: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(page(scene), encoding="utf-8")
     return path
+
+
+def viewer_script() -> str:
+    """meshcat's bundled browser client (three.js included), as shipped with meshcat."""
+    spec = importlib.util.find_spec("meshcat")
+    if spec is None or spec.origin is None:
+        raise ViewerError("meshcat is not installed; `pip install meshcat`")
+    return (Path(spec.origin).parent / "viewer" / "dist" / "main.min.js").read_text()
 
 
 def _js(data: Any) -> str:
