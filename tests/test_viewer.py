@@ -18,7 +18,7 @@ from ilc_pin.errors import ResultsError, RobotError
 from ilc_pin.results import list_trials, read_trial, trial_path, write_json, write_trial
 from ilc_pin.viewer import build_timeline, load_replay, parse_iterations
 from ilc_pin.viewer.draw import message_count
-from ilc_pin.viewer.geometry import frame_points, tube
+from ilc_pin.viewer.geometry import frame_points, tube, view_direction
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -127,13 +127,25 @@ def test_a_tube_is_a_ring_of_vertices_at_the_radius_around_each_point() -> None:
     assert tube(np.zeros((3, 3)), 0.01)[0].shape == (0, 3)
 
 
-def test_the_camera_sees_every_point_from_far_enough() -> None:
+def test_the_camera_sees_every_point_and_looks_down_on_a_planar_motion() -> None:
     rng = np.random.default_rng(0)
-    points = rng.uniform(-1, 1, (50, 3)) * [2.0, 1.0, 0.0]  # planar: seen from above
-    view = frame_points(points)
-    assert view.offset[2] > 0.8 * np.linalg.norm(view.offset)
-    radius = np.linalg.norm(points - view.target, axis=1).max()
-    assert np.linalg.norm(view.offset) > radius
+    points = rng.uniform(-1, 1, (50, 3)) * [2.0, 1.0, 0.0] + [3.0, 0.0, 0.0]
+    direction = view_direction(points, base=np.zeros(3))
+    assert direction[2] > 0.8
+    view = frame_points(points, direction, fov_deg=75.0, aspect=1.0)
+    camera = view.target + view.offset
+    to_points = points - camera
+    along = to_points @ -direction
+    angle = np.degrees(np.arccos(along / np.linalg.norm(to_points, axis=1)))
+    assert np.all(along > 0) and angle.max() < 37.5  # all inside the (square) view cone
+
+
+def test_a_vertical_path_is_seen_from_the_side_away_from_the_base() -> None:
+    s = np.linspace(0, np.pi, 30)
+    points = np.column_stack([np.ones(30), 0.2 * np.cos(s), 0.5 + 0.2 * np.sin(s)])
+    assert view_direction(points, base=np.zeros(3))[0] > 0.8  # from +x: the arm is behind
+    assert view_direction(points, base=np.array([2.0, 0, 0]))[0] < -0.8
+    assert view_direction(points, base=np.zeros(3))[2] > 0.2  # and a little from above
 
 
 # ---- choosing iterations -----------------------------------------------------------------

@@ -33,7 +33,8 @@ with warnings.catch_warnings():  # meshcat 0.3.2 imports pyzmq's deprecated zmq.
     from pinocchio.visualize import MeshcatVisualizer
 
 from ..robot import Robot
-from .geometry import REFERENCE_RGB, frame_points, rgb_int, trace_colors, tube
+from .geometry import (REFERENCE_RGB, frame_points, rgb_int, trace_colors, tube,
+                       view_direction)
 from .scene import Replay
 from .timeline import Timeline
 
@@ -201,7 +202,8 @@ def _style(vis: meshcat.Visualizer, replay: Replay, arm: _Arm) -> None:
               for k in (0, len(s.q) // 2, len(s.q) - 1) for i in range(len(arm.names))]
     points = np.vstack([replay.reference_path, *[s.path for s in replay.segments],
                         np.zeros((1, 3)), np.array(joints).reshape(-1, 3)])
-    view = frame_points(points)
+    paths = np.vstack([replay.reference_path, *[s.path for s in replay.segments]])
+    view = frame_points(points, view_direction(paths, np.zeros(3)))
     # meshcat's orbit camera always looks at the world origin, so the scene (and the grid)
     # moves to put the view's target there.
     vis.set_transform(_translation(-view.target))

@@ -45,6 +45,9 @@ def tube(points: np.ndarray, radius: float, sides: int = 10) -> tuple[np.ndarray
     if len(p) < 2:
         return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.uint32)
     tangents = np.gradient(p, axis=0)
+    forward = np.vstack([np.diff(p, axis=0), p[-1:] - p[-2:-1]])
+    flat = np.linalg.norm(tangents, axis=1) < 1e-12  # a turning point of an out-and-back path
+    tangents[flat] = forward[flat]
     tangents /= np.linalg.norm(tangents, axis=1, keepdims=True)
     rings = []
     normal = _perpendicular(tangents[0])
@@ -78,22 +81,48 @@ class CameraView:
     offset: np.ndarray
 
 
-def frame_points(points: np.ndarray, fov_deg: float = 75.0, margin: float = 1.15) -> CameraView:
-    """A camera that sees every point (K, 3) [m]: looking at their centre, from above the
-    plane they span when they are (nearly) planar, else from a front-right-above corner."""
+def view_direction(path: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """Unit vector from the paths towards the camera: across the plane the path points
+    (K, 3) span best, from above when that plane is (nearly) horizontal, else from the side
+    facing away from the robot's base, raised a little. Ill-defined planes (straight lines,
+    one point) fall back to a front-right-above view."""
+    p = np.asarray(path, float)
+    p = p[np.isfinite(p).all(axis=1)]
+    fallback = np.array([1.0, -1.4, 0.9]) / np.linalg.norm([1.0, -1.4, 0.9])
+    if len(p) < 3:
+        return fallback
+    _, s, vt = np.linalg.svd(p - p.mean(axis=0), full_matrices=False)
+    if len(s) < 3 or s[1] < 1e-6 or s[1] < 0.05 * s[0]:
+        return fallback
+    normal = vt[2]
+    if abs(normal[2]) > 0.7:  # seen from above, tilted towards -y
+        normal = normal * np.sign(normal[2])
+        tilt = np.array([0.0, -1.0, 0.0]) - normal * -normal[1]
+        d = normal + 0.55 * tilt / np.linalg.norm(tilt)
+    else:
+        away = p.mean(axis=0) - np.asarray(base, float)
+        normal = normal * (np.sign(normal @ away) or 1.0)
+        d = normal + np.array([0.0, 0.0, 0.45])
+    return d / np.linalg.norm(d)
+
+
+def frame_points(points: np.ndarray, direction: np.ndarray, fov_deg: float = 75.0,
+                 aspect: float = 1.4, margin: float = 1.2) -> CameraView:
+    """A camera looking along -direction that sees every point (K, 3) [m], at its closest.
+
+    fov_deg is meshcat's vertical field of view, aspect the expected width / height of the
+    window; the points' bounding-box centre is the target.
+    """
     p = np.asarray(points, float)
     p = p[np.isfinite(p).all(axis=1)]
-    lo, hi = p.min(axis=0), p.max(axis=0)
-    centre = (lo + hi) / 2
-    radius = max(float(np.linalg.norm(p - centre, axis=1).max()), 0.05)
-    _, s, vt = np.linalg.svd(p - p.mean(axis=0), full_matrices=False)
-    if len(s) == 3 and s[2] < 0.15 * s[0]:
-        normal = vt[2] * np.sign(vt[2][2] or 1.0)
-        tilt = np.array([0.0, -1.0, 0.0]) if abs(normal[2]) > 0.7 else np.array([0.0, 0.0, 1.0])
-        tilt -= normal * (tilt @ normal)
-        direction = normal + 0.55 * tilt / np.linalg.norm(tilt)
-    else:
-        direction = np.array([1.0, -1.4, 0.9])
-    direction /= np.linalg.norm(direction)
-    distance = margin * radius / np.sin(np.radians(fov_deg) / 2)
-    return CameraView(centre, direction * distance)
+    centre = (p.min(axis=0) + p.max(axis=0)) / 2
+    d = np.asarray(direction, float) / np.linalg.norm(direction)
+    up = np.array([0.0, 0.0, 1.0]) - d * d[2]
+    up = up / np.linalg.norm(up) if np.linalg.norm(up) > 1e-6 else np.array([0.0, 1.0, 0.0])
+    right = np.cross(d, up)
+    rel = p - centre
+    depth, u, v = rel @ d, np.abs(rel @ right), np.abs(rel @ up)
+    tan_v = np.tan(np.radians(fov_deg) / 2)
+    needed = depth + margin * np.maximum(u / (tan_v * aspect), v / tan_v)
+    distance = max(float(needed.max()), 0.1)
+    return CameraView(centre, d * distance)
