@@ -77,8 +77,10 @@ def set_visible(page: Any, path: str, visible: bool) -> None:
 
 
 def screenshot_page(html_path: str | Path, png_path: str | Path, t: float | None = None,
-                    size: tuple[int, int] = (1280, 800), scale: float = 1.0) -> Path:
-    """Open an exported replay page and save a PNG at animation time t [s] (None: t = 0)."""
+                    size: tuple[int, int] = (1280, 800), scale: float = 1.0,
+                    hide: tuple[str, ...] = ()) -> Path:
+    """Open an exported replay page and save a PNG at animation time t [s] (None: t = 0),
+    with the scene nodes `hide` (e.g. "/Grid") hidden."""
     from playwright.sync_api import sync_playwright
 
     png_path = Path(png_path)
@@ -90,6 +92,8 @@ def screenshot_page(html_path: str | Path, png_path: str | Path, t: float | None
                                     device_scale_factor=scale)
             page.goto(Path(html_path).resolve().as_uri())
             wait_static(page)
+            for path in hide:
+                set_visible(page, path, False)
             seek(page, 0.0 if t is None else t)
             page.screenshot(path=str(png_path))
         finally:
