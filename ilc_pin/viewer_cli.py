@@ -89,8 +89,12 @@ def describe(scene: Any) -> str:
 def cmd_view(args: argparse.Namespace) -> int:
     from .viewer import show
 
-    live = show(args.result_dir, args.iterations, port=args.port, frame=args.frame,
-                speed=_speed(args.speed))
+    try:
+        live = show(args.result_dir, args.iterations, port=args.port, frame=args.frame,
+                    speed=_speed(args.speed))
+    except KeyboardInterrupt:  # show() stops a server it had started
+        print("\ninterrupted", file=sys.stderr)
+        return 130
     # A plain `kill` must also stop the server: SIGTERM exits through `finally`. (Were we
     # killed with SIGKILL, the server notices that its parent is gone and exits.)
     previous = signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))

@@ -89,6 +89,12 @@ class LiveReplay:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def __repr__(self) -> str:
+        s = self.server
+        busy = f", port {s.requested_port} was busy" if s.port != s.requested_port else ""
+        state = "running" if s.alive() else "stopped"
+        return f"<LiveReplay {self.url} (server pid {self.pid}, {state}{busy})>"
+
     def _repr_html_(self) -> str:
         return (f'<iframe src="{html.escape(self.url)}" style="width: 100%; height: 480px; '
                 'border: none"></iframe>')
