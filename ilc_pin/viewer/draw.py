@@ -8,19 +8,18 @@ Scene tree (meshcat paths below /meshcat):
     ilc/paths/reference            reference path of the end-effector frame (green tube)
     ilc/paths/iteration_<i>        traced path of iteration i (red -> blue tubes)
 
-The whole /meshcat tree is shifted so that the middle of the paths is at the origin (the
-only point meshcat's camera can orbit). Animated nodes are the groups at these paths; meshes
+The whole /meshcat tree is shifted so that the middle of the view (arm and paths) is at the
+origin, the only point meshcat's camera can orbit. Animated nodes are the groups at these paths; meshes
 live in their `<object>` child, so a browser that connects late (and receives the animation
 before the meshes) still animates.
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-
-import warnings
 
 import numpy as np
 import pinocchio as pin
@@ -232,16 +231,16 @@ def _animate(vis: meshcat.Visualizer, replay: Replay, timeline: Timeline, arm: _
 def message_count(commands: list[dict[str, Any]]) -> int:
     """How many messages the meshcat server sends a browser that connects after `commands`
     (it keeps one object and one transform per path, every property, one animation)."""
-    objects: dict[str, int] = {}
+    object_and_properties: dict[str, int] = {}  # a new object drops the path's properties
     transforms, animations = set(), set()
     for c in commands:
         path = "/".join(p for p in c.get("path", "").split("/") if p)
         if c["type"] == "set_object":
-            objects[path] = 1
+            object_and_properties[path] = 1
         elif c["type"] == "set_property":
-            objects[path] = objects.get(path, 0) + 1
+            object_and_properties[path] = object_and_properties.get(path, 0) + 1
         elif c["type"] == "set_transform":
             transforms.add(path)
         elif c["type"] == "set_animation":
             animations.add(path)
-    return sum(objects.values()) + len(transforms) + len(animations)
+    return sum(object_and_properties.values()) + len(transforms) + len(animations)
