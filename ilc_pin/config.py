@@ -128,24 +128,32 @@ class InitialStateCfg(Strict):
 
 
 class OutputCfg(Strict):
-    """joint: y = [q; q_dot]; task: y = [p; p_dot] of `frame`, p the chosen world axes."""
+    """joint: y = [q; q_dot]; task: y = [p; p_dot] of `frame`, p the chosen world axes.
+    singular_threshold: a trial whose manipulability falls below this fraction of w(q0)
+    stops the run with "singular" (0 turns the check off)."""
 
     type: Literal["joint", "task"] = "joint"
     frame: str | None = None
     axes: list[Literal["x", "y", "z"]] = ["x", "y"]
     jacobian: Literal["full", "simplified"] = "full"
+    singular_threshold: Annotated[float, Field(ge=0.0, lt=1.0)] = 0.15
 
 
 class FeedbackCfg(Strict):
-    """none; pd: u_fb = Kp e1 + Kv e2; velocity_damping: u_fb = -Kv q_dot."""
+    """none; pd: u_fb = Kp e1 + Kv e2; velocity_damping: u_fb = -Kv q_dot;
+    task_pd (task-space outputs): u_fb = J^T (Kp e1 + Kv e2) - Kd q_dot + N Kn (q0 - q),
+    N the null-space projector of J (Kn: posture stiffness of a redundant arm)."""
 
-    type: Literal["none", "pd", "velocity_damping"] = "none"
+    type: Literal["none", "pd", "velocity_damping", "task_pd"] = "none"
     Kp: Gain | None = None
     Kv: Gain | None = None
+    Kd: Gain | None = None
+    Kn: Gain | None = None
 
     @model_validator(mode="after")
     def _gains(self) -> "FeedbackCfg":
-        need = {"none": (), "pd": ("Kp", "Kv"), "velocity_damping": ("Kv",)}[self.type]
+        need = {"none": (), "pd": ("Kp", "Kv"), "velocity_damping": ("Kv",),
+                "task_pd": ("Kp", "Kv")}[self.type]
         for name in need:
             if getattr(self, name) is None:
                 raise ValueError(f"feedback type '{self.type}' needs '{name}'")
@@ -158,11 +166,20 @@ class SaturationCfg(Strict):
     limit: Union[Literal["urdf"], PositiveFloat, list[PositiveFloat]]
 
 
+class InertiaScaledCfg(Strict):
+    """Operator b's constant gain from the learner's model at q0:
+    L = (beta / dT) [ratio M(q0), M(q0)] (ratio in 1/s), i.e. a fraction beta of the
+    inverse-dynamics (Newton) step on the velocity error, plus ratio times it on position."""
+
+    beta: PositiveFloat
+    ratio: NonNegativeFloat
+
+
 class UpdateCfg(Strict):
     """One learning update: law 1 or 2 with operator a, b or c.
 
-    a: damping (damped pseudoinverse), constant_inertia; b: L (nv x 2m) or Lp and Lv;
-    c: Q (2m x 2m).
+    a: damping (damped pseudoinverse), constant_inertia; b: L (nv x 2nv), or Lp and Lv,
+    or inertia_scaled; c: Q (2m x 2m).
     """
 
     law: Literal[1, 2]
@@ -173,16 +190,21 @@ class UpdateCfg(Strict):
     Lp: Gain | None = None
     Lv: Gain | None = None
     Q: Gain | None = None
+    inertia_scaled: InertiaScaledCfg | None = None
 
     @model_validator(mode="after")
     def _operator_fields(self) -> "UpdateCfg":
-        if self.operator == "b" and self.L is None and (self.Lp is None or self.Lv is None):
-            raise ValueError("operator 'b' needs 'L' (a matrix) or both 'Lp' and 'Lv'")
-        if self.operator == "b" and self.L is not None and (self.Lp or self.Lv) is not None:
-            raise ValueError("operator 'b': give either 'L' or 'Lp' and 'Lv', not both")
+        if self.operator == "b":
+            forms = [self.L is not None, self.Lp is not None or self.Lv is not None,
+                     self.inertia_scaled is not None]
+            if sum(forms) != 1:
+                raise ValueError("operator 'b' needs exactly one of: 'L' (a matrix), "
+                                 "'Lp' and 'Lv', or 'inertia_scaled'")
+            if forms[1] and (self.Lp is None or self.Lv is None):
+                raise ValueError("operator 'b' needs both 'Lp' and 'Lv'")
         if self.operator == "c" and self.Q is None:
             raise ValueError("operator 'c' needs 'Q'")
-        allowed = {"a": {"constant_inertia", "damping"}, "b": {"L", "Lp", "Lv", "damping"},
+        allowed = {"a": {"constant_inertia", "damping"}, "b": {"L", "Lp", "Lv", "inertia_scaled", "damping"},
                    "c": {"Q"}}[self.operator]
         extra = {k for k in self.model_fields_set - {"law", "operator"} if k not in allowed}
         if extra:
@@ -191,12 +213,29 @@ class UpdateCfg(Strict):
         return self
 
 
+class RedundancyCfg(Strict):
+    """Gradient projection (eq. 16): u_k += alpha P_k grad w(q_{k+1}); `criteria` maps
+    manipulability / joint_limits to their weights in w (maximised)."""
+
+    alpha: PositiveFloat
+    criteria: dict[Literal["manipulability", "joint_limits"], PositiveFloat] = {
+        "manipulability": 1.0}
+
+    @model_validator(mode="after")
+    def _some(self) -> "RedundancyCfg":
+        if not self.criteria:
+            raise ValueError("'criteria' is empty: give manipulability and/or joint_limits")
+        return self
+
+
 class PhaseCfg(Strict):
-    """A phase of the run: `iterations` updates (or, if omitted, until J < tolerance)."""
+    """A phase of the run: `iterations` updates (or, if omitted, until J < tolerance).
+    updates default to learning.updates; redundancy adds a gradient-projection term."""
 
     name: str
     updates: list[UpdateCfg] | None = None
     iterations: PositiveInt | None = None
+    redundancy: RedundancyCfg | None = None
 
 
 class LearningCfg(Strict):
@@ -205,6 +244,7 @@ class LearningCfg(Strict):
 
     updates: list[UpdateCfg] = []
     law1_boundary: Literal["one_sided", "repeat"] = "one_sided"
+    redundancy: RedundancyCfg | None = None
     phases: list[PhaseCfg] | None = None
     initial_u_ff: str | None = None
 
@@ -313,7 +353,9 @@ def _describe(err: dict[str, Any]) -> str:
         return f"missing required key '{path}'"
     if err["type"] in ("finite_number",):
         return f"'{path}' must be a finite number, got {err.get('input')!r}"
-    return f"'{path}': {err['msg']} (got {err.get('input')!r})"
+    got = err.get("input")
+    shown = f" (got {got!r})" if not isinstance(got, (dict, list)) else ""
+    return f"'{path}': {err['msg']}{shown}"
 
 
 def parse_config(data: Any, base_dir: Path | None = None, source: str = "config") -> Config:
@@ -349,7 +391,8 @@ def _absolute(path: str, base_dir: Path) -> str:
 
 
 def _absolute_robot(robot: RobotCfg, base_dir: Path) -> RobotCfg:
-    if robot.source in known_robot_names():
+    looks_like_path = robot.source.lower().endswith(".urdf") or "/" in robot.source
+    if robot.source in known_robot_names() or not looks_like_path:
         return robot
     return robot.model_copy(update={"source": _absolute(robot.source, base_dir)})
 

@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from .config import Config, Gain, RobotCfg, UpdateCfg
+from .config import Config, Gain, RedundancyCfg, RobotCfg, UpdateCfg
 from .errors import ConfigError
-from .feedback import PD, Feedback, NoFeedback, VelocityDamping
+from .feedback import PD, Feedback, NoFeedback, TaskPD, VelocityDamping
 from .learning import (ConstantGain, LawUpdate, LearnerModel, Pseudoinverse,
                        SteepestDescent)
 from .learning.base import Update
@@ -100,16 +100,27 @@ def build_reference(cfg: Config, start: np.ndarray, m: int) -> Reference:
     return Cosine(start, vector(ref.amplitude, m, "reference.amplitude"), ref.omega)
 
 
-def build_feedback(cfg: Config, nv: int, m: int) -> Feedback:
-    fb = cfg.feedback
+def build_feedback(cfg: Config, nv: int, output: OutputMap, q0: np.ndarray) -> Feedback:
+    fb, m = cfg.feedback, output.m
     if fb.type == "none":
         return NoFeedback(nv)
+    if fb.type == "task_pd":
+        if cfg.output.type != "task":
+            raise ConfigError("feedback type 'task_pd' needs a task-space output "
+                              "(output.type: task); use 'pd' in joint space")
+        Kd = np.zeros((nv, nv)) if fb.Kd is None else gain_matrix(fb.Kd, nv, nv, "feedback.Kd")
+        Kn = None if fb.Kn is None else gain_matrix(fb.Kn, nv, nv, "feedback.Kn")
+        return TaskPD(output, gain_matrix(fb.Kp, m, m, "feedback.Kp"),
+                      gain_matrix(fb.Kv, m, m, "feedback.Kv"), Kd, Kn, q0.copy())
+    if fb.Kd is not None or fb.Kn is not None:
+        raise ConfigError(f"'feedback': Kd and Kn belong to type 'task_pd', not '{fb.type}'")
     if fb.type == "pd":
         return PD(gain_matrix(fb.Kp, nv, m, "feedback.Kp"), gain_matrix(fb.Kv, nv, m, "feedback.Kv"))
     return VelocityDamping(gain_matrix(fb.Kv, nv, nv, "feedback.Kv"))
 
 
-def build_update(u: UpdateCfg, path: str, learner: LearnerModel, boundary: str) -> Update:
+def build_update(u: UpdateCfg, path: str, learner: LearnerModel, boundary: str,
+                 q0: np.ndarray) -> Update:
     nv, ny = learner.nv, learner.output.ny
     law = Law1(boundary) if u.law == 1 else Law2()
     if u.operator == "a":
@@ -117,6 +128,11 @@ def build_update(u: UpdateCfg, path: str, learner: LearnerModel, boundary: str) 
     elif u.operator == "b":
         if u.L is not None:
             L = gain_matrix(u.L, nv, 2 * nv, f"{path}.L")
+        elif u.inertia_scaled is not None:
+            M0 = learner.B2_all(q0[None])[0]
+            M0 = np.linalg.inv(M0)  # B2 = M^-1 (or I for the kinematic model)
+            s = u.inertia_scaled
+            L = (s.beta / learner.dt) * np.hstack([s.ratio * M0, M0])
         else:
             L = np.hstack([gain_matrix(u.Lp, nv, nv, f"{path}.Lp"),
                            gain_matrix(u.Lv, nv, nv, f"{path}.Lv")])
@@ -126,17 +142,38 @@ def build_update(u: UpdateCfg, path: str, learner: LearnerModel, boundary: str) 
     return LawUpdate(law, op)
 
 
-def build_phases(cfg: Config, learner: LearnerModel) -> list[Phase]:
+def build_redundancy(r: RedundancyCfg, path: str, learner: LearnerModel) -> Update:
+    """The gradient-projection term of eq. 16 (task-space outputs of redundant arms only)."""
+    from .learning.redundancy import GradientProjection, build_criterion
+    from .task import TaskOutput
+
+    output = learner.output
+    if not isinstance(output, TaskOutput):
+        raise ConfigError(f"'{path}': redundancy resolution needs a task-space output "
+                          "(output.type: task)")
+    if learner.nv <= output.m:
+        raise ConfigError(f"'{path}': the arm is not redundant: {learner.nv} joints for "
+                          f"{output.m} task coordinates leave no null space to optimise in; "
+                          "remove 'redundancy' or track fewer task axes")
+    return GradientProjection(learner, build_criterion(r.criteria, output), r.alpha)
+
+
+def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray) -> list[Phase]:
     lc = cfg.learning
-    base = [build_update(u, f"learning.updates[{i}]", learner, lc.law1_boundary)
+    base = [build_update(u, f"learning.updates[{i}]", learner, lc.law1_boundary, q0)
             for i, u in enumerate(lc.updates)]
+    if lc.redundancy is not None:
+        base.append(build_redundancy(lc.redundancy, "learning.redundancy", learner))
     if not lc.phases:
         return [Phase("tracking", base)]
     phases = []
     for j, p in enumerate(lc.phases):
         ups = base if p.updates is None else [
-            build_update(u, f"learning.phases[{j}].updates[{i}]", learner, lc.law1_boundary)
+            build_update(u, f"learning.phases[{j}].updates[{i}]", learner, lc.law1_boundary, q0)
             for i, u in enumerate(p.updates)]
+        if p.redundancy is not None:
+            ups = list(ups) + [build_redundancy(p.redundancy, f"learning.phases[{j}].redundancy",
+                                                learner)]
         phases.append(Phase(p.name, ups, p.iterations))
     names = [p.name for p in phases]
     if len(set(names)) != len(names):
@@ -192,6 +229,11 @@ def build_experiment(cfg: Config) -> Experiment:
     reference = build_reference(cfg, start, output.m)
     t = np.arange(cfg.time.N + 1) * cfg.time.dt
     r = reference.sample(t)
+    if cfg.output.type == "task":
+        from .task import check_workspace
+
+        check_workspace(output, r)  # type: ignore[arg-type]
+        output.set_start(q0)  # type: ignore[attr-defined]
     if cfg.output.type == "joint" and not np.allclose(r[0, :nv], q0):
         raise ConfigError(f"'initial_state.q0' {q0.tolist()} differs from the reference start "
                           f"{r[0, :nv].tolist()}; omit one of them")
@@ -199,11 +241,11 @@ def build_experiment(cfg: Config) -> Experiment:
           if cfg.initial_state.velocity == "on_reference" else np.zeros(nv))
     plant = build_plant(cfg, nv)
     learner = LearnerModel(robot if cfg.plant.type == "torque" else None, output, cfg.time.dt, nv)
-    feedback = build_feedback(cfg, nv, output.m)
+    feedback = build_feedback(cfg, nv, output, q0)
     runner = TrialRunner(plant, output, feedback, t, r, q0, v0, u_limit(cfg, robot),
                          cfg.stop.state_limit)
     s = cfg.stop
-    loop = LearningLoop(runner, build_phases(cfg, learner),
+    loop = LearningLoop(runner, build_phases(cfg, learner, q0),
                         StopRule(s.tolerance, s.max_iterations, s.patience, s.min_improvement,
                                  s.J_factor),
                         initial_u_ff(cfg, cfg.time.N, nv),

@@ -19,6 +19,11 @@ class Feedback(ABC):
         """u_fb for output error e, shape (2 m,), and joint velocity v, shape (nv,);
         returns shape (nv,)."""
 
+    def linear(self) -> tuple[np.ndarray, str] | None:
+        """(K, on) when u_fb = K e (on == "e") or u_fb = K v (on == "v"); None for a law
+        of another form. Lets a compiled loop evaluate the law without calling it."""
+        return None
+
 
 class NoFeedback(Feedback):
     """u_fb = 0 (paper Example 1A: pure feedforward)."""
@@ -28,6 +33,9 @@ class NoFeedback(Feedback):
 
     def __call__(self, e: np.ndarray, v: np.ndarray) -> np.ndarray:
         return self._zero
+
+    def linear(self) -> tuple[np.ndarray, str]:
+        return np.zeros((len(self._zero), len(self._zero))), "v"
 
 
 class PD(Feedback):
@@ -39,6 +47,9 @@ class PD(Feedback):
     def __call__(self, e: np.ndarray, v: np.ndarray) -> np.ndarray:
         return self.K @ e
 
+    def linear(self) -> tuple[np.ndarray, str]:
+        return self.K, "e"
+
 
 class VelocityDamping(Feedback):
     """u_fb = -Kv q_dot (paper section 5.3); Kv shape (nv, nv)."""
@@ -48,3 +59,33 @@ class VelocityDamping(Feedback):
 
     def __call__(self, e: np.ndarray, v: np.ndarray) -> np.ndarray:
         return self.K @ v
+
+    def linear(self) -> tuple[np.ndarray, str]:
+        return self.K, "v"
+
+class TaskPD(Feedback):
+    """Task-space PD for task outputs:
+
+        u_fb = J^T (Kp e1 + Kv e2) - Kd q_dot + N Kn (q_posture - q),  N = I - J^T (J J^T)^-1 J
+
+    Kp, Kv (m, m); Kd (nv, nv) joint damping; Kn (nv, nv) a posture stiffness acting only in
+    the null space of J, which keeps a redundant arm from drifting (e.g. sagging under
+    gravity) while it tracks. J and q are those the output map used for this sample
+    (`output.last_J`, `output.last_q`), so the law costs no extra kinematics.
+    """
+
+    def __init__(self, output: object, Kp: np.ndarray, Kv: np.ndarray, Kd: np.ndarray,
+                 Kn: np.ndarray | None = None, q_posture: np.ndarray | None = None) -> None:
+        self.output = output
+        self.K = np.hstack([np.atleast_2d(Kp), np.atleast_2d(Kv)])
+        self.Kd = np.atleast_2d(Kd)
+        self.Kn = None if Kn is None or not np.any(Kn) else np.atleast_2d(Kn)
+        self.q_posture = q_posture
+
+    def __call__(self, e: np.ndarray, v: np.ndarray) -> np.ndarray:
+        J = self.output.last_J  # type: ignore[attr-defined]
+        u = J.T @ (self.K @ e) - self.Kd @ v
+        if self.Kn is not None:
+            posture = self.Kn @ (self.q_posture - self.output.last_q)  # type: ignore[attr-defined]
+            u += posture - J.T @ np.linalg.solve(J @ J.T, J @ posture)
+        return u

@@ -1,24 +1,46 @@
-"""Shared fixtures: result folders made once per session, and a real headless browser.
+"""Shared fixtures: repository paths, config helpers, result folders made once per session,
+and a real headless browser.
 
 Browser tests (`@pytest.mark.browser`) drive Debian's Chromium (/usr/bin/chromium) through
 Playwright; they are skipped, saying why, when it is missing. Every page opened through
 `open_page` records the URLs it requests (`page.requests`), and when a browser test fails
-each open page is saved as test-artifacts/<test>-<k>.png at the repository root.
+each page it used is saved as test-artifacts/<test>-<k>.png at the repository root.
 """
 
 from __future__ import annotations
 
+import copy
 import re
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import pytest
+import yaml
 
-REPO = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parent.parent
+PAPER = ROOT / "configs" / "paper"
 DATA = Path(__file__).resolve().parent / "data"
-ARTIFACTS = REPO / "test-artifacts"
+ARTIFACTS = ROOT / "test-artifacts"
 
 _open_pages: list[Any] = []
+
+
+def paper_config(name: str, **changes: Any) -> dict[str, Any]:
+    """The YAML data of configs/paper/<name>.yaml with top-level sections updated."""
+    data = yaml.safe_load((PAPER / f"{name}.yaml").read_text())
+    for key, value in changes.items():
+        data[key] = copy.deepcopy(value)
+    return data
+
+
+@pytest.fixture
+def write_config(tmp_path: Path):
+    """Write a config dict to a YAML file in tmp_path; returns its path."""
+    def write(data: dict[str, Any], name: str = "config.yaml") -> Path:
+        path = tmp_path / name
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+        return path
+    return write
 
 
 # ---- result folders ------------------------------------------------------------------
