@@ -79,6 +79,16 @@ def test_a_task_space_replay_draws_the_reference_on_its_axes_and_has_no_ghost(
                                atol=1e-12)
 
 
+def test_a_real_task_space_run_draws_its_reference_in_the_plane_of_the_task(made_run) -> None:
+    run = made_run("planar3_task")
+    replay = load_replay(run, "all")
+    r = read_trial(list_trials(run)[-1]).r
+    assert replay.output_type == "task" and replay.q_ref is None and replay.frame == "ee"
+    np.testing.assert_allclose(replay.reference_path[:, :2], r[:, :2])
+    np.testing.assert_allclose(replay.reference_path[:, 2], 0.0, atol=1e-12)  # start's z
+    np.testing.assert_allclose(replay.segments[0].path[0], replay.reference_path[0], atol=1e-9)
+
+
 def test_a_diverged_trial_holds_its_last_finite_pose_and_its_trace_stops_there(
         planar: Path) -> None:
     t = read_trial(trial_path(planar, 1))
