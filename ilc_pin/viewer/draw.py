@@ -9,13 +9,14 @@ Scene tree (meshcat paths below /meshcat):
     ilc/paths/iteration_<i>        traced path of iteration i (red -> blue tubes)
 
 The whole /meshcat tree is shifted so that the middle of the view (arm and paths) is at the
-origin, the only point meshcat's camera can orbit. Animated nodes are the groups at these paths; meshes
-live in their `<object>` child, so a browser that connects late (and receives the animation
-before the meshes) still animates.
+origin, the only point meshcat's camera can orbit. Animated nodes are the groups at these
+paths; meshes live in their `<object>` child, so a browser that connects late (and receives
+the animation before the meshes) still animates.
 """
 
 from __future__ import annotations
 
+import logging
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +37,8 @@ from .geometry import (REFERENCE_RGB, frame_points, rgb_int, trace_colors, tube,
                        view_direction)
 from .scene import Replay
 from .timeline import Timeline
+
+log = logging.getLogger(__name__)
 
 ROBOT = "ilc/robot"
 GHOST = "ilc/ghost"
@@ -84,10 +87,15 @@ class _Meshes(MeshcatVisualizer):  # type: ignore[misc]
         path = Path(geometry_object.meshPath)
         if self.own_materials and path.suffix.lower() == ".dae":
             return super().loadMeshFromFile(geometry_object)
-        import trimesh
+        try:
+            import trimesh
 
-        mesh = trimesh.load(str(path), force="mesh")
-        return mg.TriangularMeshGeometry(np.asarray(mesh.vertices), np.asarray(mesh.faces))
+            mesh = trimesh.load(str(path), force="mesh")
+            return mg.TriangularMeshGeometry(np.asarray(mesh.vertices), np.asarray(mesh.faces))
+        except Exception as exc:  # e.g. Collada without pycollada: the file's own look
+            log.warning("trimesh cannot read %s (%s); drawing it with meshcat's loader",
+                        path, exc)
+            return super().loadMeshFromFile(geometry_object)
 
 
 class _OneColour(_Meshes):
@@ -110,6 +118,11 @@ class _Arm:
         self.names = [self.viz.getViewerNodeName(o, pin.GeometryType.VISUAL)
                       for o in geom.geometryObjects]
         self.scales = [np.asarray(o.meshScale, float) for o in geom.geometryObjects]
+        self.corners = [_box_corners(o) for o in geom.geometryObjects]
+
+    def outline(self, q: np.ndarray) -> np.ndarray:
+        """World corners of every part's bounding box at configuration q, shape (K, 3) [m]."""
+        return np.vstack([c @ T[:3, :3].T + T[:3, 3] for c, T in zip(self.corners, self.poses(q))])
 
     def poses(self, q: np.ndarray) -> list[np.ndarray]:
         """World pose (4, 4) of each geometry node at configuration q, without mesh scale."""
@@ -124,6 +137,16 @@ class _Arm:
             scaled = pose.copy()
             scaled[:3, :3] = pose[:3, :3] @ np.diag(scale)
             self.vis[name].set_transform(scaled)
+
+
+def _box_corners(obj: pin.GeometryObject) -> np.ndarray:
+    """The 8 corners of a part's bounding box in its own frame (its origin if unknown)."""
+    try:
+        obj.geometry.computeLocalAABB()
+        lo, hi = np.asarray(obj.geometry.aabb_local.min_), np.asarray(obj.geometry.aabb_local.max_)
+    except Exception:  # a geometry type without a bounding box
+        return np.zeros((1, 3))
+    return np.array([[(lo, hi)[i >> k & 1][k] for k in range(3)] for i in range(8)])
 
 
 def build_scene(replay: Replay, timeline: Timeline, play: bool = True) -> ReplayScene:
@@ -197,11 +220,11 @@ def _style(vis: meshcat.Visualizer, replay: Replay, arm: _Arm) -> None:
     vis["/Background"].set_property("top_color", list(BACKGROUND[0]))
     vis["/Background"].set_property("bottom_color", list(BACKGROUND[1]))
     vis["/Axes"].set_property("visible", False)
-    joints = [arm.poses(s.q[k])[i][:3, 3] for s in replay.segments
-              for k in (0, len(s.q) // 2, len(s.q) - 1) for i in range(len(arm.names))]
-    points = np.vstack([replay.reference_path, *[s.path for s in replay.segments],
-                        np.zeros((1, 3)), np.array(joints).reshape(-1, 3)])
+    poses = [s.q[k] for s in replay.segments for k in np.linspace(0, len(s.q) - 1, 5, dtype=int)]
+    if replay.q_ref is not None:
+        poses += [replay.q_ref[k] for k in np.linspace(0, len(replay.q_ref) - 1, 5, dtype=int)]
     paths = np.vstack([replay.reference_path, *[s.path for s in replay.segments]])
+    points = np.vstack([paths, *[arm.outline(q) for q in poses]])
     view = frame_points(points, view_direction(paths, np.zeros(3)))
     # meshcat's orbit camera always looks at the world origin, so the scene (and the grid)
     # moves to put the view's target there.

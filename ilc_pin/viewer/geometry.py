@@ -107,7 +107,7 @@ def view_direction(path: np.ndarray, base: np.ndarray) -> np.ndarray:
 
 
 def frame_points(points: np.ndarray, direction: np.ndarray, fov_deg: float = 75.0,
-                 aspect: float = 1.4, margin: float = 1.2) -> CameraView:
+                 aspect: float = 1.4, margin: float = 1.08) -> CameraView:
     """A camera looking along -direction that sees every point (K, 3) [m], at its closest.
 
     fov_deg is meshcat's vertical field of view, aspect the expected width / height of the
