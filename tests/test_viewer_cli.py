@@ -103,8 +103,10 @@ def test_a_busy_port_moves_to_the_next_and_says_so(planar) -> None:
         busy.listen()
         view = ViewProcess(str(planar), "--port", "7410")
         try:
-            assert "port 7410 is busy: using port 7411" in view.lines
-            assert view.url == "http://127.0.0.1:7411/static/"
+            busy_line = next(line for line in view.lines if "busy" in line)
+            used = int(busy_line.rsplit(" ", 1)[1])
+            assert busy_line == f"port 7410 is busy: using port {used}" and used > 7410
+            assert view.url == f"http://127.0.0.1:{used}/static/"
         finally:
             view.stop()
 
@@ -123,7 +125,7 @@ def test_killing_the_viewer_does_not_leave_its_server_behind(planar, sig) -> Non
 
 def test_the_server_is_gone_after_stop_and_two_servers_take_two_ports() -> None:
     with MeshcatServer(7430) as first, MeshcatServer(7430) as second:
-        assert (first.port, second.port) == (7430, 7431)
+        assert 7430 <= first.port < second.port  # (7430, 7431) unless others are busy
         pids = first.pid, second.pid
     assert pids[0] and pids[1] and not _running(pids[0]) and not _running(pids[1])
 
