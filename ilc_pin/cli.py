@@ -61,10 +61,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         print("\ninterrupted: every finished trial is kept; continue with --resume",
               file=sys.stderr)
         return 130
-    J = summary["J"][-1]
-    print(f"{summary['stop_reason']} after {summary['iterations']} iterations: "
-          f"J = {J if J is None else f'{J:.4e}'} (best {summary['best_J']:.4e} at trial "
-          f"{summary['best_trial']}); results in {out_dir}")
+    J, best = summary["J"][-1], summary["best_J"]
+    fmt = lambda x: "not finite" if x is None else f"{x:.4e}"  # noqa: E731
+    print(f"{summary['stop_reason']} after {summary['iterations']} iterations: J = {fmt(J)} "
+          f"(best {fmt(best)} at trial {summary['best_trial']}); results in {out_dir}")
     return 0
 
 

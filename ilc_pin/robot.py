@@ -56,7 +56,6 @@ REGISTRY: dict[str, RegistryEntry] = {
         locked_joints=("panda_finger_joint1", "panda_finger_joint2"),
         end_effector="panda_hand",
     ),
-    "iiwa": RegistryEntry("iiwa_description/urdf/iiwa.urdf", end_effector="iiwa_link_7"),
 }
 
 
@@ -120,7 +119,11 @@ def resolve_urdf(source: str | Path, base_dir: Path | None = None) -> tuple[Path
     if text in REGISTRY:
         share = example_robot_data_share()
         entry = REGISTRY[text]
-        return share / "example-robot-data" / "robots" / entry.urdf, [share], entry.locked_joints
+        path = share / "example-robot-data" / "robots" / entry.urdf
+        if not path.is_file():
+            raise RobotError(f"robot '{text}': {path} is missing from the installed "
+                             "example-robot-data; reinstall it or give a URDF path")
+        return path, [share], entry.locked_joints
     path = Path(text).expanduser()
     if not path.is_absolute() and base_dir is not None and not path.exists():
         path = base_dir / path

@@ -120,3 +120,11 @@ def test_an_unknown_frame_lists_the_frames() -> None:
 def test_an_override_on_an_unknown_link_lists_links_with_inertia() -> None:
     with pytest.raises(RobotError, match="link 'link9' .*link1, link2"):
         load_robot("planar_2link", inertia_overrides=[InertiaOverride("link9", scale=2.0)])
+
+
+@pytest.mark.parametrize("name", sorted(__import__("ilc_pin.robot", fromlist=["REGISTRY"]).REGISTRY))
+def test_every_registry_robot_loads_with_its_end_effector_frame(name: str) -> None:
+    from ilc_pin.robot import REGISTRY
+
+    robot = load_robot(name)
+    assert robot.nv >= 6 and robot.frame_id(REGISTRY[name].end_effector) >= 0
