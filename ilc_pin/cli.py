@@ -11,9 +11,12 @@ import logging
 import sys
 import time
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
 from .errors import IlcError
+
+if TYPE_CHECKING:
+    from .loop import Progress
 
 log = logging.getLogger("ilc_pin")
 
@@ -27,7 +30,7 @@ EPILOG = """examples:
 """
 
 
-def _progress_line(p: "Progress") -> str:  # noqa: F821  (imported lazily)
+def _progress_line(p: Progress) -> str:
     t = p.trial
     J = f"{t.J:.4e}" if t.J == t.J else "diverged"
     phase = f"  [{p.phase}]" if p.phase != "tracking" else ""

@@ -15,6 +15,7 @@ Layout of a result folder:
 from __future__ import annotations
 
 import json
+import logging
 import os
 import tempfile
 from dataclasses import dataclass
@@ -26,6 +27,8 @@ import yaml
 
 from .errors import ResultsError
 from .trial import Trial
+
+log = logging.getLogger(__name__)
 
 TRIAL_FIELDS = ("t", "q", "v", "u_ff", "u_fb", "u", "y", "r", "e")
 
@@ -114,17 +117,49 @@ def list_trials(directory: Path) -> list[Path]:
     return paths
 
 
-def load_run(directory: str | Path) -> Run:
-    """Read a result folder written by `ilc-pin run`; works for interrupted runs too."""
+def load_run(directory: str | Path, readable_only: bool = False) -> Run:
+    """Read a result folder written by `ilc-pin run`; works for interrupted runs too.
+
+    readable_only: stop at the first trial file that cannot be read (with a warning) and
+    ignore an unreadable summary, instead of raising `ResultsError`.
+    """
     directory = Path(directory)
     if not directory.is_dir():
-        raise ResultsError(f"result folder {directory} does not exist; run `ilc-pin run "
-                           "CONFIG --out DIR` first")
+        raise ResultsError(f"result folder {directory} does not exist; give a folder written "
+                           "by `ilc-pin run CONFIG --out DIR`")
     config_path = directory / "config.yaml"
     if not config_path.is_file():
-        raise ResultsError(f"{directory} is not an ilc-pin result folder (no config.yaml)")
-    config = yaml.safe_load(config_path.read_text())
-    summary_path = directory / "summary.json"
-    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
-    trials = [read_trial(p) for p in list_trials(directory)]
-    return Run(directory, config, summary, trials)
+        raise ResultsError(f"{directory} is not an ilc-pin result folder: it has no "
+                           "config.yaml (give the folder written by `ilc-pin run --out DIR`)")
+    try:
+        config = yaml.safe_load(config_path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ResultsError(f"cannot read {config_path}: {exc}") from exc
+    if not isinstance(config, dict):
+        raise ResultsError(f"{config_path} is not a mapping of config sections")
+    return Run(directory, config, _read_summary(directory, readable_only),
+               _read_trials(directory, readable_only))
+
+
+def _read_summary(directory: Path, tolerant: bool) -> dict[str, Any]:
+    path = directory / "summary.json"
+    try:
+        return dict(json.loads(path.read_text())) if path.is_file() else {}
+    except (OSError, ValueError) as exc:
+        if not tolerant:
+            raise ResultsError(f"cannot read {path}: {exc}") from exc
+        log.warning("ignoring unreadable %s: %s", path, exc)
+        return {}
+
+
+def _read_trials(directory: Path, tolerant: bool) -> list[Trial]:
+    trials = []
+    for path in list_trials(directory):
+        try:
+            trials.append(read_trial(path))
+        except ResultsError as exc:
+            if not tolerant:
+                raise
+            log.warning("%s; using the %d trials before it", exc, len(trials))
+            break
+    return trials

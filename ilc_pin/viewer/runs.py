@@ -7,16 +7,14 @@ so a run interrupted at any moment can still be watched.
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-import yaml
 
 from ..errors import ResultsError
-from ..results import Run, list_trials, read_trial
+from ..results import Run, load_run
 
 log = logging.getLogger(__name__)
 
@@ -26,45 +24,13 @@ ITERATION_WORDS = ("first", "last", "best", "all")
 
 def load_finished_run(directory: str | Path) -> Run:
     """The config, summary and every readable finished trial of a result folder."""
-    directory = Path(directory)
-    if not directory.is_dir():
-        raise ResultsError(f"result folder {directory} does not exist; give a folder written "
-                           "by `ilc-pin run CONFIG --out DIR`")
-    config_path = directory / "config.yaml"
-    if not config_path.is_file():
-        raise ResultsError(f"{directory} is not an ilc-pin result folder: it has no "
-                           "config.yaml (give the folder written by `ilc-pin run --out DIR`)")
-    try:
-        config = yaml.safe_load(config_path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ResultsError(f"cannot read {config_path}: {exc}") from exc
-    if not isinstance(config, dict):
-        raise ResultsError(f"{config_path} is not a mapping of config sections")
-    return Run(directory, config, _summary(directory), _readable_trials(directory))
-
-
-def _summary(directory: Path) -> dict:
-    path = directory / "summary.json"
-    try:
-        return dict(json.loads(path.read_text())) if path.is_file() else {}
-    except (OSError, ValueError) as exc:
-        log.warning("ignoring unreadable %s: %s", path, exc)
-        return {}
-
-
-def _readable_trials(directory: Path) -> list:
-    trials = []
-    for path in list_trials(directory):
-        try:
-            trials.append(read_trial(path))
-        except ResultsError as exc:
-            log.warning("%s; replaying the %d trials before it", exc, len(trials))
-            break
-    if not trials:
+    run = load_run(directory, readable_only=True)
+    if not run.trials:
+        directory = Path(directory)
         raise ResultsError(f"{directory} has no finished trial to replay (no readable "
                            f"{directory / 'trials' / 'trial_0000.npz'}); the run was stopped "
                            "before its first trial ended: run it again or `--resume` it")
-    return trials
+    return run
 
 
 def parse_iterations(spec: str | Sequence[int | str] | None, n_trials: int,
