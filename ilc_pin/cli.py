@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Sequence
+
+import numpy as np
 
 from .errors import IlcError
 
@@ -34,8 +37,10 @@ def _progress_line(p: Progress) -> str:
     t = p.trial
     J = f"{t.J:.4e}" if t.J == t.J else "diverged"
     phase = f"  [{p.phase}]" if p.phase != "tracking" else ""
+    w = t.extra.get("manipulability")
+    manip = f"  w_min = {np.nanmin(w):.3g}" if w is not None and np.isfinite(w).any() else ""
     return (f"iter {t.index:3d}  J = {J:>11}  best = {p.best_J:.4e}  "
-            f"t = {p.elapsed:6.2f} s{phase}")
+            f"t = {p.elapsed:6.2f} s{manip}{phase}")
 
 
 def run_config(config_path: Path, out: Path | None, resume: bool,
@@ -55,8 +60,23 @@ def run_config(config_path: Path, out: Path | None, resume: bool,
     return summary, out_dir
 
 
+def _echo_until_closed() -> Callable[[str], None]:
+    """print, but a closed stdout (`ilc-pin run ... | head`) silences it instead of
+    stopping the run."""
+    state = {"open": True}
+
+    def echo(line: str) -> None:
+        if state["open"]:
+            try:
+                print(line, flush=True)
+            except BrokenPipeError:
+                state["open"] = False
+                sys.stdout = open(os.devnull, "w")  # noqa: SIM115 (lives as long as the process)
+    return echo
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    echo = None if args.quiet else print
+    echo = None if args.quiet else _echo_until_closed()
     try:
         summary, out_dir = run_config(Path(args.config), args.out and Path(args.out),
                                       args.resume, echo)

@@ -78,8 +78,8 @@ class LearningLoop:
             on_trial: Callable[[Progress], None] | None = None) -> dict[str, Any]:
         """Learn until a stop rule fires; write every trial and the summary to out_dir.
 
-        Returns the summary dict (also in out_dir/summary.json). On KeyboardInterrupt the
-        summary says "interrupted" and the exception propagates.
+        Returns the summary dict (also in out_dir/summary.json). On KeyboardInterrupt (or
+        any other exception) the summary says "interrupted" and the exception propagates.
         """
         out_dir = Path(out_dir)
         trials = self._prepare(out_dir, config, resume)
@@ -106,7 +106,7 @@ class LearningLoop:
                 self._write_summary(out_dir, trials, reason or "running")
                 if on_trial is not None:
                     on_trial(Progress(trial, _best(trials), time.perf_counter() - start, phase))
-        except KeyboardInterrupt:
+        except BaseException:  # Ctrl-C or any crash: the summary must not say "running"
             self._write_summary(out_dir, trials, "interrupted")
             raise
         return self._write_summary(out_dir, trials, reason, detail)

@@ -71,10 +71,13 @@ def bad_configs(tmp_path):
     case("T not multiple", time={"dt": 0.005, "T": 0.503})
     case("non-finite", reference={"type": "circle", "amplitude": float("nan"),
                                   "omega": 6.28, "start": [1.0, -1.0]})
+    task = yaml.safe_load((PAPER / "ex2a_law2b.yaml").read_text())
+    task["output"]["frame"] = "tool"
+    cases["unknown frame"] = task
     return cases
 
 
-EXPECTED = {"missing urdf": "not found", "malformed urdf": "malformed URDF",
+EXPECTED = {"unknown frame": "frame 'tool' not in robot 'planar_3link'; frames: ","missing urdf": "not found", "malformed urdf": "malformed URDF",
             "unknown robot": "known robots:", "misspelt key": "unknown key 'Kvv'",
             "wrong shape": "'feedback.Kp'", "negative dt": "'time.dt'",
             "T not multiple": "not a multiple", "non-finite": "finite number"}
@@ -128,3 +131,14 @@ def test_reproduce_writes_the_table_with_every_paper_row(tmp_path) -> None:
                  "ex1c_step_law2b", "ex1b_law2b_m10"):
         assert f"`{name}`" in table
     assert "[1/" in result.stdout
+
+
+def test_a_closed_stdout_does_not_stop_the_run(tmp_path) -> None:
+    """`ilc-pin run ... | head -2`: the run goes on silently to its end."""
+    proc = subprocess.Popen([sys.executable, "-m", "ilc_pin", "run", str(PAPER / "ex1b_law2b.yaml"),
+                             "--out", str(tmp_path / "r")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.readline()
+    proc.stdout.close()  # like `head -1` exiting
+    assert proc.wait(timeout=120) == 0, proc.stderr.read()
+    assert json.loads((tmp_path / "r" / "summary.json").read_text())["stop_reason"] == "converged"

@@ -55,7 +55,7 @@ def test_overrides_build_a_new_model_and_leave_others_untouched() -> None:
     assert heavy.damping.tolist() == [3.0, 1.0]
 
 
-@pytest.mark.parametrize("name", ["ur5", "panda", "planar_2link", "planar_3link"])
+@pytest.mark.parametrize("name", known_robot_names())
 def test_yourdfpy_and_pinocchio_agree_on_joints_and_limits(name: str) -> None:
     robot = load_robot(name)
     urdf = yourdfpy.URDF.load(str(robot.urdf_path), build_scene_graph=False, load_meshes=False)
