@@ -386,3 +386,24 @@ def test_bad_iterations_on_the_cli_exit_2(joint_dir: Path, tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["plot", str(joint_dir), "--out", str(tmp_path), "--iterations", "99"]) == 2
     assert "trials 0..27" in capsys.readouterr().err
+
+
+def test_a_real_task_space_run_gets_every_figure_from_its_own_data(tmp_path: Path) -> None:
+    """Example 2B as run by the engine (not synthetic): figures and their series."""
+    from ilc_pin.plots import plot_run
+    from ilc_pin.plots.series import manipulability_series, path_series
+
+    out = tmp_path / "ex2b"
+    summary, _ = run_config(PAPER / "ex2b_manipulability.yaml", out, False, None)
+    run = load_run(out)
+    written = plot_run(run, tmp_path / "plots")
+    rows = {"J": 1, "error": 2, "joints": 3, "inputs": 3, "path": 2, "manipulability": 1}
+    assert sorted(p.stem for p in written) == sorted(rows)
+    for p in written:
+        assert_good_png(p, rows[p.stem])
+    path = path_series(run, [0, "last"])
+    np.testing.assert_array_equal(path.p[1], run.trials[-1].y[:, :2])
+    w = manipulability_series(run)
+    mean = w.integral / (run.trials[0].t[-1] - run.trials[0].t[0])
+    np.testing.assert_allclose(mean, [summary["manipulability_before"],
+                                      summary["manipulability_after"]], rtol=1e-12)
