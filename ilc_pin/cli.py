@@ -60,6 +60,17 @@ def run_config(config_path: Path, out: Path | None, resume: bool,
     return summary, out_dir
 
 
+HINTS = {
+    "diverged": lambda i: (
+        "  hint: " + ("trial 0 already blew up: the feedback is too stiff for dt (or the arm "
+                      "unstable without learning); lower the gains or dt" if i == 0 else
+                      "learning drove the arm unstable: lower the learning gains, add velocity "
+                      "feedback, or run `ilc-pin check CONFIG`")),
+    "singular": lambda i: ("  hint: the arm reached a near-singular configuration; damp the "
+                           "plant or the pseudoinverse (operator damping), or use redundancy"),
+}
+
+
 def _echo_until_closed() -> Callable[[str], None]:
     """print, but a closed stdout (`ilc-pin run ... | head`) silences it instead of
     stopping the run."""
@@ -87,7 +98,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     J, best = summary["J"][-1], summary["best_J"]
     fmt = lambda x: "not finite" if x is None else f"{x:.4e}"  # noqa: E731
     print(f"{summary['stop_reason']} after {summary['iterations']} iterations: J = {fmt(J)} "
-          f"(best {fmt(best)} at trial {summary['best_trial']}); results in {out_dir}")
+          + (f"(best {fmt(best)} at trial {summary['best_trial']}); "
+             if summary["best_trial"] is not None else "(no trial finished finite); ")
+          + f"results in {out_dir}")
+    hint = HINTS.get(summary["stop_reason"])
+    if hint and echo is not None:
+        print(hint(summary["iterations"]))
     return 0
 
 

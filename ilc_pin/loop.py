@@ -181,7 +181,8 @@ class LearningLoop:
             "converged": reason == "converged",
             "best_J": results.finite_or_none(_best(trials)),
             "best_trial": int(np.nanargmin([t.J if np.isfinite(t.J) else np.inf
-                                            for t in trials])) if trials else None,
+                                            for t in trials]))
+            if any(np.isfinite(t.J) for t in trials) else None,
             "phases": [t.phase for t in trials],
         }
         if detail is not None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import logging
+import os
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -135,7 +136,19 @@ def resolve_urdf(source: str | Path, base_dir: Path | None = None) -> tuple[Path
     if not path.is_file():
         raise RobotError(f"URDF file not found: {path}; check the path (or use one of: "
                          f"{', '.join(known_robot_names())})")
-    return path.resolve(), [path.resolve().parent], ()
+    return path.resolve(), package_dirs_for(path.resolve()), ()
+
+
+def package_dirs_for(urdf: Path) -> list[Path]:
+    """Where `package://NAME/...` mesh URIs of a URDF file may resolve: the folders above
+    the file (NAME is often one of them), $ROS_PACKAGE_PATH, and example-robot-data."""
+    dirs = list(urdf.parents)
+    dirs += [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
+    try:
+        dirs.append(example_robot_data_share())
+    except RobotError:
+        pass
+    return dirs
 
 
 def validate_urdf(path: Path) -> None:
