@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import yourdfpy
@@ -128,3 +130,12 @@ def test_every_registry_robot_loads_with_its_end_effector_frame(name: str) -> No
 
     robot = load_robot(name)
     assert robot.nv >= 6 and robot.frame_id(REGISTRY[name].end_effector) >= 0
+
+
+def test_a_urdf_given_by_path_finds_its_package_meshes() -> None:
+    """package://example-robot-data/... resolves for a URDF path, not only for a name."""
+    path = load_robot("ur5").urdf_path
+    robot = load_robot(path)
+    geom = robot.visual_model()
+    assert geom.ngeoms > 0
+    assert all(Path(g.meshPath).is_file() for g in geom.geometryObjects if g.meshPath)
