@@ -127,3 +127,12 @@ def _pages_of(item: pytest.Item) -> list[Any]:
     values = getattr(item, "funcargs", {}).values()
     pages = [getattr(v, "page", v) for v in values]
     return [p for p in pages if any(p is q for q in _open_pages)]
+
+
+def process_running(pid: int) -> bool:
+    """Whether pid is a live process (a zombie waiting to be reaped counts as gone)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False

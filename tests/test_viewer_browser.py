@@ -18,6 +18,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from conftest import process_running
+
 from ilc_pin import viewer
 from ilc_pin.viewer import browser
 from ilc_pin.viewer.draw import ROBOT, ReplayScene, message_count
@@ -57,15 +59,7 @@ def shown(request: pytest.FixtureRequest, made_run: Any, open_page: Any,
     finally:
         pid = live.pid
         live.close()
-    assert pid is not None and not _running(pid), "the meshcat server outlived close()"
-
-
-def _running(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
+    assert pid is not None and not process_running(pid), "the meshcat server outlived close()"
 
 
 def _shot(page: Any) -> np.ndarray:

@@ -14,24 +14,17 @@ from pathlib import Path
 
 import pytest
 
+from conftest import process_running
+
 from ilc_pin.cli import main
 from ilc_pin.viewer import MeshcatServer
 
 REPO = Path(__file__).resolve().parent.parent
 
 
-def _running(pid: int) -> bool:
-    """Whether pid is a live process (a zombie waiting to be reaped counts as gone)."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
-
-
 def _gone_within(pid: int, seconds: float) -> bool:
     deadline = time.monotonic() + seconds
-    while _running(pid):
+    while process_running(pid):
         if time.monotonic() > deadline:
             return False
         time.sleep(0.05)
@@ -71,7 +64,7 @@ class ViewProcess:
         if self.proc.poll() is None:
             self.proc.kill()
         self.proc.wait(5)
-        if _running(self.server_pid):  # a failed test must not leave its server behind
+        if process_running(self.server_pid):  # a failed test must not leave its server behind
             os.kill(self.server_pid, signal.SIGKILL)
         self.proc.stdout.close()
         self.proc.stderr.close()
@@ -115,7 +108,7 @@ def test_a_busy_port_moves_to_the_next_and_says_so(planar) -> None:
 def test_killing_the_viewer_does_not_leave_its_server_behind(planar, sig) -> None:
     view = ViewProcess(str(planar), "--port", "7420")
     try:
-        assert _running(view.server_pid)
+        assert process_running(view.server_pid)
         view.proc.send_signal(sig)
         view.proc.wait(5)
         assert _gone_within(view.server_pid, 3), f"server {view.server_pid} orphaned"
@@ -127,7 +120,7 @@ def test_the_server_is_gone_after_stop_and_two_servers_take_two_ports() -> None:
     with MeshcatServer(7430) as first, MeshcatServer(7430) as second:
         assert 7430 <= first.port < second.port  # (7430, 7431) unless others are busy
         pids = first.pid, second.pid
-    assert pids[0] and pids[1] and not _running(pids[0]) and not _running(pids[1])
+    assert pids[0] and pids[1] and not process_running(pids[0]) and not process_running(pids[1])
 
 
 def test_export_html_writes_a_page_and_says_what_it_shows(planar, tmp_path, capsys) -> None:
