@@ -443,13 +443,16 @@ class NormOptimalCfg(Strict):
     Q: (2m x 2m) >= 0, R: (nv x nv) > 0, S: (nv x nv) >= 0 (each a number, a diagonal or a
     matrix); Q, R default to `auto` (gains.py: Q = diag(I, I / w^2) in the output's units,
     R = 0.1 G0^T Q_p G0 from the static gain G0 of the closed loop at q0);
-    solver: riccati (O(N), default) or lifted (dense, O(N^3))."""
+    solver: riccati (O(N), default) or lifted (dense, O(N^3)); linearize: last_trial
+    (exact, re-linearized along every trial) or prediction (once, along the learner's
+    model's prediction of the first trial: each update is only the affine Riccati sweep)."""
 
     law: Literal["norm_optimal"]
     Q: Union[Literal["auto"], Gain] = "auto"
     R: Union[Literal["auto"], Gain] = "auto"
     S: Gain = 0.0
     solver: Literal["riccati", "lifted"] = "riccati"
+    linearize: Literal["last_trial", "prediction"] = "last_trial"
 
 
 UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg], Field(discriminator="law")]

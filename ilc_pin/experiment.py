@@ -4,7 +4,9 @@ learning loop, built once. Shape checks that need the robot happen here, naming 
 
 from __future__ import annotations
 
+import functools
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,7 +25,7 @@ from .learning import (ConstantGain, LawUpdate, LearnerModel, Pseudoinverse,
                        SteepestDescent)
 from .learning.base import Update
 from .learning.laws import Law1, Law2
-from .learning.norm_optimal import NormOptimal
+from .learning.norm_optimal import NormOptimal, predicted_trial
 from .learning.qfilter import QFilter
 from .loop import LearningLoop, Phase, StopRule
 from .outputs import AngleOutput, JointOutput, OutputMap
@@ -31,7 +33,7 @@ from .placement import Placement
 from .plant import KinematicPlant, Plant, TorquePlant
 from .reference import Circle, Cosine, RampStep, Reference
 from .robot import InertiaOverride, Payload, Robot, load_robot
-from .trial import TrialRunner
+from .trial import Trial, TrialRunner
 
 log = logging.getLogger(__name__)
 
@@ -201,9 +203,14 @@ def _auto_weights(cfg: Config, learner: LearnerModel, q0: np.ndarray,
 
 
 def build_update(u: UpdateCfg | NormOptimalCfg, path: str, learner: LearnerModel,
-                 boundary: str, q0: np.ndarray, cfg: Config | None = None) -> Update:
+                 boundary: str, q0: np.ndarray, cfg: Config | None = None,
+                 predict: Callable[[], Trial] | None = None) -> Update:
+    """predict: the learner's predicted first trial, for `linearize: prediction`."""
     nv, ny = learner.nv, learner.output.ny
     if isinstance(u, NormOptimalCfg):
+        if u.linearize == "prediction" and predict is None:
+            raise ConfigError(f"'{path}.linearize': prediction needs the experiment's trial "
+                              "runner; build the update with build_experiment")
         Q_auto, R_auto = (None, None) if cfg is None else _auto_weights(cfg, learner, q0, u)
         Q = Q_auto if Q_auto is not None else u.Q
         R = R_auto if R_auto is not None else u.R
@@ -211,7 +218,8 @@ def build_update(u: UpdateCfg | NormOptimalCfg, path: str, learner: LearnerModel
             raise ConfigError(f"'{path}': auto weights need the experiment's config")
         return NormOptimal(learner, weight(Q, ny, f"{path}.Q", definite=False),
                            weight(R, nv, f"{path}.R", definite=True),
-                           weight(u.S, nv, f"{path}.S", definite=False), u.solver)
+                           weight(u.S, nv, f"{path}.S", definite=False), u.solver,
+                           predict() if u.linearize == "prediction" else None)  # type: ignore[misc]
     law = Law1(boundary) if u.law == 1 else Law2()
     if u.operator == "a":
         op: Any = Pseudoinverse(learner, u.constant_inertia, u.damping)
@@ -275,9 +283,11 @@ def build_redundancy(r: RedundancyCfg, path: str, learner: LearnerModel) -> Upda
     return GradientProjection(learner, build_criterion(r.criteria, output), r.alpha)
 
 
-def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray) -> list[Phase]:
+def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray,
+                 predict: Callable[[], Trial] | None = None) -> list[Phase]:
     lc = cfg.learning
-    base = [build_update(u, f"learning.updates[{i}]", learner, lc.law1_boundary, q0, cfg)
+    base = [build_update(u, f"learning.updates[{i}]", learner, lc.law1_boundary, q0, cfg,
+                         predict)
             for i, u in enumerate(lc.updates)]
     if lc.redundancy is not None:
         base.append(build_redundancy(lc.redundancy, "learning.redundancy", learner))
@@ -287,7 +297,7 @@ def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray) -> list[Pha
     for j, p in enumerate(lc.phases):
         ups = base if p.updates is None else [
             build_update(u, f"learning.phases[{j}].updates[{i}]", learner, lc.law1_boundary,
-                         q0, cfg)
+                         q0, cfg, predict)
             for i, u in enumerate(p.updates)]
         if p.redundancy is not None:
             ups = list(ups) + [build_redundancy(p.redundancy, f"learning.phases[{j}].redundancy",
@@ -413,10 +423,14 @@ def build_experiment(cfg: Config) -> Experiment:
 
         runner = build_mujoco_runner(cfg, runner)  # type: ignore[assignment]
     s = cfg.stop
-    loop = LearningLoop(runner, build_phases(cfg, learner, q0),
+    u_ff0 = initial_u_ff(cfg, cfg.time.N, nv)
+    predict = functools.cache(lambda: predicted_trial(
+        learner, runner, np.zeros((cfg.time.N, nv)) if u_ff0 is None else u_ff0,
+        s.state_limit))
+    loop = LearningLoop(runner, build_phases(cfg, learner, q0, predict),
                         StopRule(s.tolerance, s.max_iterations, s.patience, s.min_improvement,
                                  s.J_factor),
-                        initial_u_ff(cfg, cfg.time.N, nv),
+                        u_ff0,
                         getattr(output, "summary_extras", None), build_q_filter(cfg),
                         trial_values=getattr(output, "trial_values", None))
     return Experiment(cfg, robot, plant, output, reference, feedback, runner, loop, learner,

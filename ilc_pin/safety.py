@@ -31,8 +31,8 @@ import numpy as np
 import pinocchio as pin
 
 from .experiment import Experiment, vector
-from .plant import KinematicPlant, TorquePlant
-from .trial import Trial, TrialRunner
+from .learning.prediction import model_runner
+from .trial import Trial
 
 HARD = ("prediction", "position", "velocity", "effort")
 UNITS = {"position": "rad", "velocity": "rad/s", "effort": "N m"}
@@ -115,11 +115,7 @@ class SafetyGate:
         self.t, self.r, self.dt = runner.t, runner.r, cfg.time.dt
         self.q_ref = runner.r[:, :nv]
         self.kinematic = learner.robot is None
-        model_plant = (KinematicPlant(nv, cfg.time.dt, np.zeros(nv)) if self.kinematic
-                       else TorquePlant(learner.robot, cfg.time.dt, learner.substeps))
-        self.model = TrialRunner(model_plant, experiment.output, learner.feedback, runner.t,
-                                 runner.r, runner.q0, runner.v0, learner.u_limit,
-                                 cfg.stop.state_limit, None, input_gain=learner.input_gain)
+        self.model = model_runner(learner, runner, cfg.stop.state_limit)
         self.full = robot  # with every term the real arm has (gravity), for efforts
         self._data = robot.model.createData()
         g_model = (np.zeros(3) if self.kinematic else

@@ -16,6 +16,8 @@
 
 #include "pinocchio/algorithm/aba-derivatives.hpp"
 
+#include <Eigen/Cholesky>
+
 using namespace ilc_pin_fast;
 using Vec = Eigen::VectorXd;
 using Mat = Eigen::MatrixXd;
@@ -136,81 +138,125 @@ void step_jacobians_into(const pinocchio::Model &model, const bp::object &q_obj,
     th.join();
 }
 
-// The Riccati sweep of solve_riccati: du (N, nv) from A (N, nx, nx), B (N, nx, nv),
-// C (N+1, ny, nx), Q (ny, ny), R, S (nv, nv), e = e_1..e_N (N, ny), u (N, nv).
-void riccati_into(const bp::object &A_obj, const bp::object &B_obj, const bp::object &C_obj,
-                  const bp::object &Q_obj, const bp::object &R_obj, const bp::object &S_obj,
-                  const bp::object &e_obj, const bp::object &u_obj, const bp::object &du_obj)
+// The Riccati sweep of solve_riccati in two parts (norm_optimal.riccati_gains_python and
+// riccati_apply_python are the reference). With H_k = R + S + B_k^T P_{k+1} B_k = L_k L_k^T:
+//   gains: P_N = C_N^T Q C_N; per k = N-1..0: W_k = L_k^-1 B_k^T P_{k+1} A_k,
+//          K_k = L_k^-T W_k, P_k = C_k^T Q C_k + A_k^T P_{k+1} A_k - W_k^T W_k.
+//   apply: s_N = -C_N^T Q e_N; b_k = B_k^T s_{k+1} + S u_k, k_k = H_k^-1 b_k,
+//          s_k = -C_k^T Q e_k + A_k^T s_{k+1} - K_k^T b_k; then du_k = -K_k dx_k - k_k,
+//          dx_{k+1} = A_k dx_k + B_k du_k from dx_0 = 0.
+// The gains depend only on the linearization and the weights; apply is O(N nx (nx + nv)).
+
+// gains: K (N, nv, nx) and the lower Cholesky factor L (N, nv, nv) of H_k, from
+// A (N, nx, nx), B (N, nx, nv), C (N+1, ny, nx), Q (ny, ny), R, S (nv, nv).
+void riccati_gains_into(const bp::object &A_obj, const bp::object &B_obj,
+                        const bp::object &C_obj, const bp::object &Q_obj,
+                        const bp::object &R_obj, const bp::object &S_obj,
+                        const bp::object &K_obj, const bp::object &L_obj)
 {
-  const Py_ssize_t N = bp::len(u_obj);
+  const Py_ssize_t N = bp::len(A_obj);
   if (N < 1)
-    raise(PyExc_ValueError, "riccati_into needs at least one sample");
-  const Py_ssize_t nv = bp::len(R_obj), ny = bp::len(Q_obj);
-  const Py_ssize_t nx = bp::len(A_obj[0]);
+    raise(PyExc_ValueError, "riccati_gains_into needs at least one sample");
+  const Py_ssize_t nv = bp::len(R_obj), ny = bp::len(Q_obj), nx = bp::len(A_obj[0]);
   const Array A(A_obj, "A", {N, nx, nx}, false), B(B_obj, "B", {N, nx, nv}, false);
   const Array C(C_obj, "C", {N + 1, ny, nx}, false), Q(Q_obj, "Q", {ny, ny}, false);
   const Array R(R_obj, "R", {nv, nv}, false), S(S_obj, "S", {nv, nv}, false);
+  const Array K(K_obj, "K", {N, nv, nx}, true), L(L_obj, "L", {N, nv, nv}, true);
+  NoGil no_gil;
+  using Map = Eigen::Map<const RowMat>;
+  const Map Qm(Q.data(), ny, ny);
+  const Mat RS = Map(R.data(), nv, nv) + Map(S.data(), nv, nv);
+  Mat P(nx, nx), AtP(nx, nx), PB(nx, nv), W(nv, nx), H(nv, nv), CtQ(nx, ny);
+  Eigen::LLT<Mat> llt(nv);
+  auto CtQC = [&](Py_ssize_t k, Mat &out) {
+    const Map Ck(C.data() + k * ny * nx, ny, nx);
+    CtQ.noalias() = Ck.transpose() * Qm;
+    out.noalias() = CtQ * Ck;
+  };
+  CtQC(N, P);
+  for (Py_ssize_t k = N - 1; k >= 0; --k)
+  {
+    const Map Ak(A.data() + k * nx * nx, nx, nx), Bk(B.data() + k * nx * nv, nx, nv);
+    PB.noalias() = P * Bk;
+    H = RS;
+    H.noalias() += Bk.transpose() * PB;
+    llt.compute(H);
+    W.noalias() = PB.transpose() * Ak;
+    llt.matrixL().solveInPlace(W);
+    Eigen::Map<RowMat> Kk(K.data() + k * nv * nx, nv, nx), Lk(L.data() + k * nv * nv, nv, nv);
+    Lk = llt.matrixL();
+    Kk = llt.matrixU().solve(W);
+    if (k)
+    {
+      AtP.noalias() = Ak.transpose() * P;
+      CtQC(k, P);
+      P.noalias() += AtP * Ak;
+      P.noalias() -= W.transpose() * W;
+      AtP = P.transpose(); // symmetric up to rounding: keep it exactly symmetric
+      P = 0.5 * (P + AtP);
+    }
+  }
+}
+
+// apply: du (N, nv) from the linearization, Q, S, the gains K, L of riccati_gains_into,
+// the errors e = e_1..e_N (N, ny) and the current feedforward u (N, nv).
+void riccati_apply_into(const bp::object &A_obj, const bp::object &B_obj,
+                        const bp::object &C_obj, const bp::object &Q_obj,
+                        const bp::object &S_obj, const bp::object &K_obj,
+                        const bp::object &L_obj, const bp::object &e_obj,
+                        const bp::object &u_obj, const bp::object &du_obj)
+{
+  const Py_ssize_t N = bp::len(A_obj);
+  if (N < 1)
+    raise(PyExc_ValueError, "riccati_apply_into needs at least one sample");
+  const Py_ssize_t nv = bp::len(S_obj), ny = bp::len(Q_obj), nx = bp::len(A_obj[0]);
+  const Array A(A_obj, "A", {N, nx, nx}, false), B(B_obj, "B", {N, nx, nv}, false);
+  const Array C(C_obj, "C", {N + 1, ny, nx}, false), Q(Q_obj, "Q", {ny, ny}, false);
+  const Array S(S_obj, "S", {nv, nv}, false);
+  const Array K(K_obj, "K", {N, nv, nx}, false), L(L_obj, "L", {N, nv, nv}, false);
   const Array e(e_obj, "e", {N, ny}, false), u(u_obj, "u", {N, nv}, false);
   const Array du(du_obj, "du", {N, nv}, true);
   NoGil no_gil;
   using Map = Eigen::Map<const RowMat>;
+  using VMap = Eigen::Map<const Vec>;
   const Map Qm(Q.data(), ny, ny), Sm(S.data(), nv, nv);
-  const Mat RS = Map(R.data(), nv, nv) + Sm;
   auto Ak = [&](Py_ssize_t k) { return Map(A.data() + k * nx * nx, nx, nx); };
   auto Bk = [&](Py_ssize_t k) { return Map(B.data() + k * nx * nv, nx, nv); };
-  auto Ck = [&](Py_ssize_t k) { return Map(C.data() + k * ny * nx, ny, nx); };
-  auto ek = [&](Py_ssize_t k) { return Eigen::Map<const Vec>(e.data() + k * ny, ny); };
-  auto uk = [&](Py_ssize_t k) { return Eigen::Map<const Vec>(u.data() + k * nv, nv); };
-
-  // Sample k of the cost: C_{k+1}^T Q C_{k+1} and -C_{k+1}^T Q e_{k+1} (e row k).
-  Mat CtQ(nx, ny), P(nx, nx), PB(nx, nv), BtPA(nv, nx), H(nv, nv), rhs(nv, nx + 1),
-    Kk(nv, nx + 1), AtP(nx, nx);
-  Vec s(nx), b(nv), dx(nx), step(nv);
-  auto stage = [&](Py_ssize_t k, Mat &CtQC, Vec &c) {
-    CtQ.noalias() = Ck(k + 1).transpose() * Qm;
-    CtQC.noalias() = CtQ * Ck(k + 1);
-    c.noalias() = -(CtQ * ek(k));
+  auto Kk = [&](Py_ssize_t k) { return Map(K.data() + k * nv * nx, nv, nx); };
+  Vec s(nx), s_next(nx), Qe(ny), b(nv), y(nv), dx(nx), dx_next(nx);
+  // -C_k^T Q e_k, e_k in row k - 1
+  auto cost = [&](Py_ssize_t k, Vec &out) {
+    Qe.noalias() = Qm * VMap(e.data() + (k - 1) * ny, ny);
+    out.noalias() = -(Map(C.data() + k * ny * nx, ny, nx).transpose() * Qe);
   };
-  std::vector<double> gains(static_cast<std::size_t>(N * nv * (nx + 1)));
-  Mat CtQC(nx, nx);
-  Vec c(nx);
-  stage(N - 1, P, s);
+  Eigen::Map<RowMat> kk(du.data(), N, nv); // k_k first, overwritten by du_k below
+  cost(N, s);
   for (Py_ssize_t k = N - 1; k >= 0; --k)
   {
-    PB.noalias() = P * Bk(k);
-    BtPA.noalias() = PB.transpose() * Ak(k);
     b.noalias() = Bk(k).transpose() * s;
-    b.noalias() += Sm * uk(k);
-    H = RS;
-    H.noalias() += Bk(k).transpose() * PB;
-    rhs.leftCols(nx) = BtPA;
-    rhs.col(nx) = b;
-    Kk = H.partialPivLu().solve(rhs);
-    Eigen::Map<RowMat>(gains.data() + k * nv * (nx + 1), nv, nx + 1) = Kk;
+    b.noalias() += Sm * VMap(u.data() + k * nv, nv);
+    const Map Lk(L.data() + k * nv * nv, nv, nv);
+    y = b;
+    Lk.triangularView<Eigen::Lower>().solveInPlace(y);
+    Lk.transpose().triangularView<Eigen::Upper>().solveInPlace(y);
+    kk.row(k) = y.transpose();
     if (k)
     {
-      stage(k - 1, CtQC, c);
-      AtP.noalias() = Ak(k).transpose() * P;
-      P = CtQC;
-      P.noalias() += AtP * Ak(k);
-      P.noalias() -= BtPA.transpose() * Kk.leftCols(nx);
-      P = (0.5 * (P + P.transpose())).eval();
-      Vec s_next = c;
+      cost(k, s_next);
       s_next.noalias() += Ak(k).transpose() * s;
-      s_next.noalias() -= Kk.leftCols(nx).transpose() * b;
-      s = s_next;
+      s_next.noalias() -= Kk(k).transpose() * b;
+      s.swap(s_next);
     }
   }
   dx.setZero();
   for (Py_ssize_t k = 0; k < N; ++k)
   {
-    const Eigen::Map<const RowMat> G(gains.data() + k * nv * (nx + 1), nv, nx + 1);
-    step.noalias() = -(G.leftCols(nx) * dx);
-    step -= G.col(nx);
-    Eigen::Map<Vec>(du.data() + k * nv, nv) = step;
-    Vec next = Ak(k) * dx;
-    next.noalias() += Bk(k) * step;
-    dx = next;
+    Eigen::Map<Vec> step(du.data() + k * nv, nv);
+    step = -step; // -k_k
+    step.noalias() -= Kk(k) * dx;
+    dx_next.noalias() = Ak(k) * dx;
+    dx_next.noalias() += Bk(k) * step;
+    dx.swap(dx_next);
   }
 }
 
@@ -219,7 +265,10 @@ BOOST_PYTHON_MODULE(_linearize)
   bp::def("step_jacobians_into", &step_jacobians_into,
           (bp::arg("model"), "q", "v", "u", "damping", "dt", "substeps", "threads", "A", "B"),
           "RK4 step Jacobians along a trial into preallocated A, B.");
-  bp::def("riccati_into", &riccati_into,
-          (bp::arg("A"), "B", "C", "Q", "R", "S", "e", "u", "du"),
-          "The norm-optimal Riccati sweep into a preallocated du.");
+  bp::def("riccati_gains_into", &riccati_gains_into,
+          (bp::arg("A"), "B", "C", "Q", "R", "S", "K", "L"),
+          "The trial-independent part of the Riccati sweep: K and the factor L of H.");
+  bp::def("riccati_apply_into", &riccati_apply_into,
+          (bp::arg("A"), "B", "C", "Q", "S", "K", "L", "e", "u", "du"),
+          "The affine sweep and forward pass of the Riccati solution into du.");
 }

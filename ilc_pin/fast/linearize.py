@@ -1,9 +1,10 @@
 """The compiled loops of the norm-optimal update (linearize.cpp): the RK4 step Jacobians
-along a trial and the Riccati sweep.
+along a trial and the Riccati sweep (its trial-independent gains, and their application
+to a trial's error).
 
 The Python functions stay the reference and the fallback:
 `ilc_pin.learning.linearization.Linearizer._rk4_jacobians` and
-`ilc_pin.learning.norm_optimal.riccati_python`. Built like the rollout (on first use, or by
+`ilc_pin.learning.norm_optimal.riccati_gains_python`, `riccati_apply_python`. Built like the rollout (on first use, or by
 `python -m ilc_pin.fast`, into the same cache); unavailable (no compiler, ILC_PIN_FAST=0)
 means the Python path, with the reason logged once.
 """
@@ -84,12 +85,31 @@ def step_jacobians(model: pin.Model, q: np.ndarray, v: np.ndarray, u: np.ndarray
     return A, B
 
 
-def riccati(A: np.ndarray, B: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray,
-            S: np.ndarray, e: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """`norm_optimal.riccati_python` compiled: du, shape (N, nv), from A (N, nx, nx),
-    B (N, nx, nv), C (N+1, ny, nx), Q (ny, ny), R, S (nv, nv), e = e_1..e_N (N, ny) and the
+def riccati_gains(A: np.ndarray, B: np.ndarray, C: np.ndarray, Q: np.ndarray,
+                  R: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`norm_optimal.riccati_gains_python` compiled: (K, L), shapes (N, nv, nx) and
+    (N, nv, nv), from A (N, nx, nx), B (N, nx, nv), C (N+1, ny, nx), Q (ny, ny), R, S
+    (nv, nv). Raises BuildError if the module is unavailable."""
+    module = _load()
+    N, nx, nv = np.shape(B)
+    K, L = np.empty((N, nv, nx)), np.empty((N, nv, nv))
+    module.riccati_gains_into(*(_array(x) for x in (A, B, C, Q, R, S)), K, L)
+    return K, L
+
+
+def riccati_apply(A: np.ndarray, B: np.ndarray, C: np.ndarray, Q: np.ndarray, S: np.ndarray,
+                  K: np.ndarray, L: np.ndarray, e: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """`norm_optimal.riccati_apply_python` compiled: du, shape (N, nv), from the
+    linearization, Q, S, the gains (K, L) of `riccati_gains`, e = e_1..e_N (N, ny) and the
     current feedforward u (N, nv). Raises BuildError if the module is unavailable."""
     module = _load()
     du = np.empty(np.shape(u))
-    module.riccati_into(*(_array(x) for x in (A, B, C, Q, R, S, e, u)), du)
+    module.riccati_apply_into(*(_array(x) for x in (A, B, C, Q, S, K, L, e, u)), du)
     return du
+
+
+def riccati(A: np.ndarray, B: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray,
+            S: np.ndarray, e: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """`norm_optimal.riccati_python` compiled (`riccati_gains`, then `riccati_apply`): du,
+    shape (N, nv). Raises BuildError if the module is unavailable."""
+    return riccati_apply(A, B, C, Q, S, *riccati_gains(A, B, C, Q, R, S), e, u)

@@ -77,7 +77,9 @@ def check_linearize(path: str) -> int:
     C_ = rng.normal(size=(Nr + 1, ny, nx))
     e, uu, du = rng.normal(size=(Nr, ny)), np.zeros((Nr, 1)), np.empty((Nr, 1))
     Q, R, S = np.eye(ny), np.eye(1), np.zeros((1, 1))
-    module.riccati_into(A_, B_, C_, Q, R, S, e, uu, du)
+    K, L = np.empty((Nr, 1, nx)), np.empty((Nr, 1, 1))
+    module.riccati_gains_into(A_, B_, C_, Q, R, S, K, L)
+    module.riccati_apply_into(A_, B_, C_, Q, S, K, L, e, uu, du)
     G = np.zeros((Nr * ny, Nr))
     for j in range(Nr):
         x = B_[j][:, 0]
