@@ -16,7 +16,9 @@ import pytest
 from noilc_helpers import PlanarTaskOutput, closed_loop, planar
 from ilc_pin.fast import linearize as fast_linearize
 from ilc_pin.learning.linearization import Linearizer
-from ilc_pin.learning.norm_optimal import NormOptimal, riccati_python, solve_riccati
+from ilc_pin.learning.norm_optimal import (NormOptimal, riccati_apply, riccati_apply_python,
+                                           riccati_gains, riccati_gains_python,
+                                           riccati_python, solve_riccati)
 from ilc_pin.outputs import JointOutput
 from ilc_pin.robot import load_robot
 
@@ -87,6 +89,27 @@ def test_the_compiled_riccati_sweep_matches_the_python_one(case: str, S: float) 
     assert np.abs(slow).max() > 0
 
 
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("S", [0.0, 1e-5])
+def test_the_compiled_gains_and_their_application_match_the_python_ones(case: str,
+                                                                         S: float) -> None:
+    learner, _, trial = CASES[case]()
+    lin = Linearizer(learner, use_fast=False)(trial)
+    ny, nv = lin.C.shape[1], lin.B.shape[2]
+    Q = np.diag([1.0] * (ny // 2) + [0.01] * (ny // 2))
+    R, S_ = 1e-6 * np.eye(nv), S * np.eye(nv)
+    slow = riccati_gains_python(lin, Q, R, S_)
+    fast = riccati_gains(lin, Q, R, S_)
+    for name in ("K", "L"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0,
+                                   atol=1e-12 * np.abs(getattr(slow, name)).max())
+    e, u = trial.e[1:], trial.u_ff + 1.0
+    du = riccati_apply_python(lin, slow, e, u, Q, S_)
+    np.testing.assert_allclose(riccati_apply(lin, fast, e, u, Q, S_), du, rtol=0,
+                               atol=1e-12 * np.abs(du).max())
+    assert np.abs(du).max() > 0
+
+
 def test_threads_split_the_samples_without_changing_a_bit() -> None:
     robot = load_robot("panda")
     rng = np.random.default_rng(1)
@@ -129,9 +152,12 @@ def test_ilc_pin_fast_0_keeps_the_python_path(monkeypatch: pytest.MonkeyPatch) -
     monkeypatch.setenv("ILC_PIN_FAST", "0")
     called: list[str] = []
     monkeypatch.setattr(fast_linearize, "step_jacobians", lambda *a, **k: called.append("j"))
-    monkeypatch.setattr(fast_linearize, "riccati", lambda *a, **k: called.append("r"))
+    for name in ("riccati", "riccati_gains", "riccati_apply"):
+        monkeypatch.setattr(fast_linearize, name, lambda *a, **k: called.append("r"))
     update = NormOptimal(learner, np.eye(4), 1e-6 * np.eye(2))
-    assert np.isfinite(update.delta(trial)).all() and called == []
+    frozen = NormOptimal(learner, np.eye(4), 1e-6 * np.eye(2), along=trial)
+    assert np.isfinite(update.delta(trial)).all() and np.isfinite(frozen.delta(trial)).all()
+    assert called == []
 
 
 def test_the_kinematic_model_stays_on_the_python_path(monkeypatch: pytest.MonkeyPatch) -> None:
