@@ -2,9 +2,13 @@
 
 configs/noilc/panda_circle_mismatch.yaml without its measurement noise (ideal conditions,
 so the trial runs in the compiled loop). Times, interleaved in the same run: one trial
-(the baseline: what the update is compared with), the update by the compiled path
-(ilc_pin.fast.linearize: linearization + Riccati sweep) and by the Python path (the
-reference), each split into linearization and Riccati sweep. Target: update / trial <= 1.
+(the baseline: what the update is compared with); `linearize: last_trial` (exact) by the
+compiled path (ilc_pin.fast.linearize: linearization + Riccati sweep) and by the Python
+path (the reference), each split into linearization and Riccati sweep; `linearize:
+prediction`: its per-update cost (the affine sweep and forward pass on the precomputed
+gains, compiled and numpy reference) and its one-off precomputation when the update is
+built (the learner's predicted trial, its linearization and the gains sweep). Target:
+per-update / trial <= 1.
 
     python benchmarks/norm_optimal_update.py [--repeats 7] [--threads N]
 """
@@ -24,7 +28,9 @@ from ilc_pin.config import parse_config
 from ilc_pin.experiment import build_experiment
 from ilc_pin.fast import linearize as fast_linearize
 from ilc_pin.learning import linearization
-from ilc_pin.learning.norm_optimal import NormOptimal, riccati_python, solve_riccati
+from ilc_pin.learning.norm_optimal import (NormOptimal, predicted_trial, riccati_apply,
+                                          riccati_apply_python, riccati_gains,
+                                          riccati_python, solve_riccati)
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "noilc" / "panda_circle_mismatch.yaml"
@@ -62,31 +68,54 @@ def main() -> None:
     Q, R, S = update.Q, update.R, update.S
     e, u = trial.e[1:], trial.u_ff
     lin = lin_py(trial)
+    gains = riccati_gains(lin, Q, R, S, use_fast=fast)
+    state_limit = exp.config.stop.state_limit
     times: dict[str, list[float]] = {k: [] for k in (
         "trial", "fast: linearization", "fast: riccati", "python: linearization",
-        "python: riccati")}
+        "python: riccati", "prediction: apply", "prediction: apply (numpy)",
+        "prediction: model trial", "prediction: linearization", "prediction: gains")}
     for i in range(args.repeats):
         times["trial"].append(seconds(lambda: exp.runner.run(i, trial.u_ff)))
         if fast:
             times["fast: linearization"].append(seconds(lambda: lin_fast(trial)))
             times["fast: riccati"].append(seconds(lambda: solve_riccati(lin, e, u, Q, R, S)))
+            times["prediction: apply"].append(
+                seconds(lambda: riccati_apply(lin, gains, e, u, Q, S)))
         times["python: linearization"].append(seconds(lambda: lin_py(trial)))
         times["python: riccati"].append(seconds(lambda: riccati_python(lin, e, u, Q, R, S)))
+        times["prediction: apply (numpy)"].append(
+            seconds(lambda: riccati_apply(lin, gains, e, u, Q, S, use_fast=False)))
+        box: list = []
+        times["prediction: model trial"].append(seconds(lambda: box.append(predicted_trial(
+            update.learner, exp.runner, np.zeros((N, nv)), state_limit))))
+        times["prediction: linearization"].append(seconds(lambda: box.append(
+            (lin_fast if fast else lin_py)(box[0]))))
+        times["prediction: gains"].append(seconds(lambda: riccati_gains(box[1], Q, R, S,
+                                                                        use_fast=fast)))
     med = {k: statistics.median(v) * 1e3 for k, v in times.items() if v}
     print(f"Panda, N = {N}, nx = {2 * nv}; load average {os.getloadavg()[0]:.2f}; medians of "
           f"{args.repeats}, interleaved; compiled Jacobians on {args.threads} thread(s)")
-    print(f"{'':28s} {'[ms]':>8s} {'/ trial':>8s}")
+    print(f"{'':36s} {'[ms]':>8s} {'/ trial':>8s}")
     trial_ms = med["trial"]
-    print(f"{'one trial (baseline)':28s} {trial_ms:8.1f} {1.0:8.2f}")
+
+    def row(name: str, ms: float, note: str = "") -> None:
+        print(f"{name:36s} {ms:8.2f} {ms / trial_ms:8.3f}{note}")
+
+    row("one trial (baseline)", trial_ms)
     for path in ("fast", "python"):
         if f"{path}: riccati" not in med:
             continue
         lin_ms, ric_ms = med[f"{path}: linearization"], med[f"{path}: riccati"]
-        print(f"{path + ' update':28s} {lin_ms + ric_ms:8.1f} {(lin_ms + ric_ms) / trial_ms:8.2f}"
-              + ("   (target <= 1)" if path == "fast" else ""))
-        print(f"{'  linearization':28s} {lin_ms:8.1f} {lin_ms / trial_ms:8.2f}")
-        print(f"{'  riccati sweep':28s} {ric_ms:8.1f} {ric_ms / trial_ms:8.2f}")
-
+        row(f"last_trial, {path} update", lin_ms + ric_ms)
+        row("  linearization", lin_ms)
+        row("  riccati sweep", ric_ms)
+    if "prediction: apply" in med:
+        row("prediction, per update (compiled)", med["prediction: apply"], "   (target <= 1)")
+    row("prediction, per update (numpy)", med["prediction: apply (numpy)"])
+    once = sum(med[f"prediction: {k}"] for k in ("model trial", "linearization", "gains"))
+    row("prediction, once when built", once)
+    for k in ("model trial", "linearization", "gains"):
+        row(f"  {k}", med[f"prediction: {k}"])
 
 if __name__ == "__main__":
     main()

@@ -27,13 +27,14 @@ from .learning.base import Update
 from .learning.laws import Law1, Law2
 from .learning.norm_optimal import NormOptimal, predicted_trial
 from .learning.qfilter import QFilter
+from .linearization_cache import LinearizationCache, cache_key
 from .loop import LearningLoop, Phase, StopRule
 from .outputs import AngleOutput, JointOutput, OutputMap
 from .placement import Placement
 from .plant import KinematicPlant, Plant, TorquePlant
 from .reference import Circle, Cosine, RampStep, Reference
 from .robot import InertiaOverride, Payload, Robot, load_robot
-from .trial import Trial, TrialRunner
+from .trial import TrialRunner
 
 log = logging.getLogger(__name__)
 
@@ -204,11 +205,11 @@ def _auto_weights(cfg: Config, learner: LearnerModel, q0: np.ndarray,
 
 def build_update(u: UpdateCfg | NormOptimalCfg, path: str, learner: LearnerModel,
                  boundary: str, q0: np.ndarray, cfg: Config | None = None,
-                 predict: Callable[[], Trial] | None = None) -> Update:
-    """predict: the learner's predicted first trial, for `linearize: prediction`."""
+                 freeze: Callable[[NormOptimal, str], None] | None = None) -> Update:
+    """freeze(update, path): linearizes a `linearize: prediction` update once."""
     nv, ny = learner.nv, learner.output.ny
     if isinstance(u, NormOptimalCfg):
-        if u.linearize == "prediction" and predict is None:
+        if u.linearize == "prediction" and freeze is None:
             raise ConfigError(f"'{path}.linearize': prediction needs the experiment's trial "
                               "runner; build the update with build_experiment")
         Q_auto, R_auto = (None, None) if cfg is None else _auto_weights(cfg, learner, q0, u)
@@ -216,10 +217,12 @@ def build_update(u: UpdateCfg | NormOptimalCfg, path: str, learner: LearnerModel
         R = R_auto if R_auto is not None else u.R
         if isinstance(Q, str) or isinstance(R, str):
             raise ConfigError(f"'{path}': auto weights need the experiment's config")
-        return NormOptimal(learner, weight(Q, ny, f"{path}.Q", definite=False),
-                           weight(R, nv, f"{path}.R", definite=True),
-                           weight(u.S, nv, f"{path}.S", definite=False), u.solver,
-                           predict() if u.linearize == "prediction" else None)  # type: ignore[misc]
+        update = NormOptimal(learner, weight(Q, ny, f"{path}.Q", definite=False),
+                             weight(R, nv, f"{path}.R", definite=True),
+                             weight(u.S, nv, f"{path}.S", definite=False), u.solver)
+        if u.linearize == "prediction":
+            freeze(update, path)  # type: ignore[misc]
+        return update
     law = Law1(boundary) if u.law == 1 else Law2()
     if u.operator == "a":
         op: Any = Pseudoinverse(learner, u.constant_inertia, u.damping)
@@ -284,10 +287,10 @@ def build_redundancy(r: RedundancyCfg, path: str, learner: LearnerModel) -> Upda
 
 
 def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray,
-                 predict: Callable[[], Trial] | None = None) -> list[Phase]:
+                 freeze: Callable[[NormOptimal, str], None] | None = None) -> list[Phase]:
     lc = cfg.learning
     base = [build_update(u, f"learning.updates[{i}]", learner, lc.law1_boundary, q0, cfg,
-                         predict)
+                         freeze)
             for i, u in enumerate(lc.updates)]
     if lc.redundancy is not None:
         base.append(build_redundancy(lc.redundancy, "learning.redundancy", learner))
@@ -297,7 +300,7 @@ def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray,
     for j, p in enumerate(lc.phases):
         ups = base if p.updates is None else [
             build_update(u, f"learning.phases[{j}].updates[{i}]", learner, lc.law1_boundary,
-                         q0, cfg, predict)
+                         q0, cfg, freeze)
             for i, u in enumerate(p.updates)]
         if p.redundancy is not None:
             ups = list(ups) + [build_redundancy(p.redundancy, f"learning.phases[{j}].redundancy",
@@ -375,8 +378,10 @@ def initial_u_ff(cfg: Config, N: int, nv: int) -> np.ndarray | None:
     return read_numeric_npy(Path(cfg.learning.initial_u_ff), (N, nv), "learning.initial_u_ff")
 
 
-def build_experiment(cfg: Config) -> Experiment:
-    """Build every part of the experiment; raises ConfigError/RobotError on bad input."""
+def build_experiment(cfg: Config, cache: LinearizationCache | None = None) -> Experiment:
+    """Build every part of the experiment; raises ConfigError/RobotError on bad input.
+    cache: where `linearize: prediction` updates read their frozen linearization (and
+    leave the ones they computed to be written; `linearization_cache.py`)."""
     robot = build_robot(cfg.robot)
     nv = robot.nv
     placed = place(cfg, robot)
@@ -424,10 +429,9 @@ def build_experiment(cfg: Config) -> Experiment:
         runner = build_mujoco_runner(cfg, runner)  # type: ignore[assignment]
     s = cfg.stop
     u_ff0 = initial_u_ff(cfg, cfg.time.N, nv)
-    predict = functools.cache(lambda: predicted_trial(
-        learner, runner, np.zeros((cfg.time.N, nv)) if u_ff0 is None else u_ff0,
-        s.state_limit))
-    loop = LearningLoop(runner, build_phases(cfg, learner, q0, predict),
+    freeze = _freezer(cfg, learner, runner, np.zeros((cfg.time.N, nv)) if u_ff0 is None
+                      else u_ff0, cache)
+    loop = LearningLoop(runner, build_phases(cfg, learner, q0, freeze),
                         StopRule(s.tolerance, s.max_iterations, s.patience, s.min_improvement,
                                  s.J_factor),
                         u_ff0,
@@ -435,6 +439,25 @@ def build_experiment(cfg: Config) -> Experiment:
                         trial_values=getattr(output, "trial_values", None))
     return Experiment(cfg, robot, plant, output, reference, feedback, runner, loop, learner,
                       Channel.from_config(cfg.channel))
+
+
+def _freezer(cfg: Config, learner: LearnerModel, runner: TrialRunner, u_ff0: np.ndarray,
+             cache: LinearizationCache | None) -> Callable[[NormOptimal, str], None]:
+    """freeze(update, path): linearize along the learner's predicted first trial (with
+    u_ff0, computed once for every update), or read it from `cache`."""
+    predict = functools.cache(lambda: predicted_trial(learner, runner, u_ff0,
+                                                      cfg.stop.state_limit))
+
+    def freeze(update: NormOptimal, path: str) -> None:
+        key = None if cache is None else cache_key(cfg.resolved(), path, learner, u_ff0)
+        stored = None if cache is None else cache.get(key)  # type: ignore[arg-type]
+        if stored is not None:
+            update.freeze(*stored)
+            return
+        update.freeze(update.linearize(predict()))
+        if cache is not None:
+            cache.put(key, update.frozen, update.gains)  # type: ignore[arg-type]
+    return freeze
 
 
 def place(cfg: Config, robot: Robot) -> Placement | None:

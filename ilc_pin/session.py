@@ -15,6 +15,8 @@ A session folder has the format of a run folder (config.yaml, summary.json, tria
     DIR/session.json               per command its source and safety verdict; per trial
                                    the measured file (name, sha256), its alignment and
                                    start-state error; the pending command
+    DIR/cache/norm_optimal_*.npz   the frozen linearization of `linearize: prediction`
+                                   (`linearization_cache.py`; safe to delete)
 
 Trials recorded from logs go through the same learner as simulated ones: the measured log
 is aligned and turned into a `Trial` (`source.MeasuredTrials`), then the learning loop's
@@ -49,6 +51,7 @@ from .channel import robot_gains
 from .config import Config, load_config, parse_config
 from .errors import IlcError, LinearizationError, ResultsError
 from .experiment import Experiment, build_experiment
+from .linearization_cache import LinearizationCache
 from .lock import folder_lock
 from .safety import SafetyGate, Verdict, start_error
 from .source import MeasuredTrials
@@ -242,7 +245,8 @@ class Session:
     def __init__(self, config: str | Path | Config, directory: str | Path) -> None:
         self.config = config if isinstance(config, Config) else load_config(config)
         self.dir = Path(directory)
-        self.experiment: Experiment = build_experiment(self.config)
+        self.cache = LinearizationCache(self.dir)
+        self.experiment: Experiment = build_experiment(self.config, self.cache)
         ex = self.experiment
         if self.config.output.type != "joint":
             raise SessionError("'output.type': a learning session needs a joint-space output "
@@ -440,6 +444,7 @@ class Session:
         res.extra_files = self._stage_command(tx, u, 0, rate_hz)
         results.write_json(tx.path("summary.json"), self._summary([], "running"))
         results.write_json(tx.path(SESSION_FILE), state)
+        self._stage_cache(tx)
         tx.commit()
         res.command = self.dir / "command.npz"
         return res
@@ -563,8 +568,15 @@ class Session:
         results.write_json(tx.path("summary.json"),
                            self._summary(trials, stop or "running"))
         results.write_json(tx.path(SESSION_FILE), state)
+        self._stage_cache(tx)
         tx.commit()
         return res
+
+    def _stage_cache(self, tx: _Transaction) -> None:
+        """The frozen linearizations computed (not read) when this session was opened."""
+        for rel, data in self.cache.pending.items():
+            tx.write_bytes(rel, data)
+        self.cache.pending = {}
 
 
 def load_session(directory: str | Path) -> dict[str, Any]:
