@@ -41,7 +41,7 @@ from .experiment import Experiment
 from .learning.base import Update
 from .learning.laws import LawUpdate
 from .learning.linearization import Linearization, Linearizer
-from .learning.norm_optimal import NormOptimal, solve_riccati
+from .learning.norm_optimal import NormOptimal, riccati_apply, solve_riccati
 from .outputs import JointOutput
 from .trial import Trial, tracking_cost
 
@@ -264,9 +264,12 @@ def response(lin: Linearization, du: np.ndarray) -> np.ndarray:
 def linear_delta(update: Update, trial: Trial, lin: Linearization,
                  e: np.ndarray) -> np.ndarray:
     """The update's change of u_ff for error e (its part linear in e), O(N), (N, nv)."""
-    if isinstance(update, NormOptimal):
-        return solve_riccati(lin, e[1:], np.zeros_like(trial.u_ff), update.Q, update.R,
-                             update.S)
+    if isinstance(update, NormOptimal):  # a frozen update keeps its own linearization
+        zero = np.zeros_like(trial.u_ff)
+        if update.gains is not None:
+            return riccati_apply(update.frozen, update.gains, e[1:], zero,  # type: ignore[arg-type]
+                                 update.Q, update.S)
+        return solve_riccati(update.frozen or lin, e[1:], zero, update.Q, update.R, update.S)
     assert isinstance(update, LawUpdate)
     L = local_gain(update, trial)
     return np.einsum("kij,kj->ki", L, update.law.signal(e))

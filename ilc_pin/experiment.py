@@ -19,7 +19,7 @@ from .channel import (Channel, check_channel, gravity_removed, learner_servo, pl
 from .conditions import build_conditions
 from .config import (Config, Gain, NormOptimalCfg, RedundancyCfg, RobotCfg,
                      SecondOrderServoCfg, UpdateCfg)
-from .errors import ConfigError, RobotError
+from .errors import ConfigError, LinearizationError, RobotError
 from .feedback import PD, Feedback, NoFeedback, TaskPD, VelocityDamping
 from .learning import (ConstantGain, LawUpdate, LearnerModel, Pseudoinverse,
                        SteepestDescent)
@@ -454,7 +454,12 @@ def _freezer(cfg: Config, learner: LearnerModel, runner: TrialRunner, u_ff0: np.
         if stored is not None:
             update.freeze(*stored)
             return
-        update.freeze(update.linearize(predict()))
+        try:
+            update.freeze(update.linearize(predict()))
+        except LinearizationError as exc:  # trial 0 runs; the loop stops at the update
+            log.warning("%s: %s", path, exc)
+            update.cannot_freeze(str(exc))
+            return
         if cache is not None:
             cache.put(key, update.frozen, update.gains)  # type: ignore[arg-type]
     return freeze

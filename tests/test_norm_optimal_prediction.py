@@ -130,3 +130,22 @@ def test_prediction_mode_learns_on_continuous_joints_by_the_python_path(tmp_path
     summary = exp.loop.run(tmp_path / "run", exp.resolved_config)
     assert summary["stop_reason"] == "converged" and summary["J"][-1] < 1e-6
     assert summary["iterations"] <= 4
+
+
+def test_a_diverging_prediction_lets_trial_zero_run_and_the_run_end_cleanly(tmp_path,
+                                                                            capsys) -> None:
+    import yaml
+
+    from test_gains import ARMS
+    from test_gains import config as arm_config
+    from ilc_pin.cli import main
+
+    data = arm_config("kinova", ARMS["kinova"], feedback={"type": "pd", "Kp": 100.0,
+                                                          "Kv": 10.0})
+    data["learning"]["updates"][0]["linearize"] = "prediction"
+    path = tmp_path / "kinova.yaml"
+    path.write_text(yaml.safe_dump(data))
+    assert main(["run", str(path), "--out", str(tmp_path / "run")]) == 0
+    out = capsys.readouterr().out
+    assert "diverged after 0 iterations" in out and "feedback is too stiff" in out
+

@@ -214,6 +214,7 @@ class NormOptimal(Update):
         self.linearize = Linearizer(learner)
         self.frozen: Linearization | None = None
         self.gains: RiccatiGains | None = None
+        self.unusable: str | None = None
         if along is not None:
             self.freeze(self.linearize(along))
 
@@ -223,7 +224,14 @@ class NormOptimal(Update):
         if self.solver == "riccati":
             self.gains = riccati_gains(lin, self.Q, self.R, self.S) if gains is None else gains
 
+    def cannot_freeze(self, reason: str) -> None:
+        """No linearization to freeze (the prediction diverged): every update raises
+        LinearizationError(reason), which stops a learning loop cleanly after its trials."""
+        self.unusable = reason
+
     def delta(self, trial: Trial) -> np.ndarray:
+        if self.unusable is not None:
+            raise LinearizationError(self.unusable)
         e, u = trial.e[1:], trial.u_ff
         if self.gains is not None:
             du = riccati_apply(self.frozen, self.gains, e, u, self.Q, self.S)  # type: ignore[arg-type]
@@ -237,6 +245,8 @@ class NormOptimal(Update):
 
     def lifted_gain(self, trial: Trial) -> np.ndarray:
         """du = L [e_1; ...; e_N] + (terms in u_ff), L of shape (N nv, N 2m)."""
+        if self.unusable is not None:
+            raise LinearizationError(self.unusable)
         lin = self.frozen if self.frozen is not None else self.linearize(trial)
         return lifted_gain(lin, self.Q, self.R, self.S)
 
