@@ -5,6 +5,7 @@ time; it is rebuilt on demand.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from pathlib import Path
 
@@ -25,3 +26,34 @@ def touch(path: Path) -> bool:
     except OSError:
         return False
     return True
+
+
+def installed_version(package: str) -> str | None:
+    """The installed version of a top-level package whose distribution has the same name,
+    read from the `<name>-<version>.dist-info` folder beside it: what importlib.metadata
+    reports, without importing that module and the email parser behind it (start-up time).
+    None if it is not installed; importlib.metadata decides when no single such folder is
+    found (e.g. an egg or an editable install)."""
+    try:
+        spec = importlib.util.find_spec(package)
+    except (ImportError, ValueError):
+        return None
+    if spec is None or spec.origin is None:
+        return None
+    origin = Path(spec.origin).parent
+    site = origin.parent if spec.submodule_search_locations is not None else origin
+    wanted = package.lower().replace("-", "_").replace(".", "_")
+    try:
+        found = [stem.rpartition("-")[2] for stem in
+                 (n[:-len(".dist-info")] for n in os.listdir(site) if n.endswith(".dist-info"))
+                 if stem.rpartition("-")[0].lower().replace("-", "_").replace(".", "_") == wanted]
+    except OSError:
+        found = []
+    if len(found) == 1:
+        return found[0]
+    from importlib import metadata
+
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return None

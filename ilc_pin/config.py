@@ -21,7 +21,7 @@ from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, NonNegativeF
                       model_validator)
 
 from .errors import ConfigError
-from .registry import in_data_package, known_robot_names
+from .registry import in_data_package, is_known_name
 from .safe_yaml import YamlError, check_plain, format_loc, read_yaml_file
 
 #: A config's `name` names its result folder runs/<name>: a plain file name, never a path.
@@ -870,7 +870,7 @@ def _absolute(path: str, base_dir: Path) -> str:
 
 def _absolute_robot(robot: RobotCfg, base_dir: Path) -> RobotCfg:
     looks_like_path = robot.source.lower().endswith(".urdf") or "/" in robot.source
-    if robot.source in known_robot_names() or not looks_like_path:
+    if not looks_like_path or is_known_name(robot.source):
         return robot
     if not (base_dir / robot.source).exists() and in_data_package(robot.source) is not None:
         return robot  # a URDF named relative to example-robot-data's robots/ folder

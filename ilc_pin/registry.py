@@ -13,7 +13,6 @@ the joints the config keeps active.
 
 from __future__ import annotations
 
-import importlib.metadata
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -95,6 +94,8 @@ def _file_name(urdf: str) -> str:
 def data_package_share() -> Path:
     """The `share` folder holding `example-robot-data/robots/...` (found from the
     installed distribution's metadata)."""
+    import importlib.metadata  # here, not at import: it costs start-up time
+
     try:
         dist = importlib.metadata.distribution("example-robot-data")
     except importlib.metadata.PackageNotFoundError as exc:
@@ -117,6 +118,8 @@ def data_package_robots() -> Path:
 
 def _scanned_urdfs() -> list[str]:
     """URDF paths below `robots/` in the installed package, sorted; [] if not installed."""
+    import importlib.metadata
+
     try:
         dist = importlib.metadata.distribution("example-robot-data")
     except importlib.metadata.PackageNotFoundError:
@@ -152,7 +155,19 @@ def known_robot_names() -> list[str]:
     return sorted(registry())
 
 
+def is_known_name(name: str) -> bool:
+    """True if `load_robot` accepts name as a robot name. The local and hand-written names
+    are answered without scanning the installed package's file list."""
+    return name in LOCAL_ROBOTS or name in HAND_WRITTEN or name in registry()
+
+
 def entry(name: str) -> RegistryEntry | None:
+    """The registry entry of a name, None if unknown (local and hand-written entries
+    without scanning the installed package)."""
+    if name in LOCAL_ROBOTS:
+        return RegistryEntry(LOCAL_ROBOTS[name], local=True)
+    if name in HAND_WRITTEN:
+        return HAND_WRITTEN[name]
     return registry().get(name)
 
 

@@ -12,7 +12,6 @@ F is the URDF joint damping (`<dynamics damping=...>`), which Pinocchio stores i
 from __future__ import annotations
 
 import hashlib
-import importlib.metadata
 import logging
 import os
 from dataclasses import dataclass
@@ -23,10 +22,10 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .cache import cache_root, touch
+from .cache import cache_root, installed_version, touch
 from .errors import RobotError
 from .registry import (data_package_share, entry, entry_path, in_data_package,
-                       known_robot_names, unknown_name_message)
+                       is_known_name, known_robot_names, unknown_name_message)
 
 log = logging.getLogger(__name__)
 
@@ -125,10 +124,7 @@ def urdf_stamp(path: Path) -> Path:
     """Where a passed check of this URDF's exact content is remembered: a hash of the bytes,
     the check's version and yourdfpy's version (cache_root()/urdf-valid/<sha256>)."""
     h = hashlib.sha256(path.read_bytes())
-    try:
-        checker = importlib.metadata.version("yourdfpy")
-    except importlib.metadata.PackageNotFoundError:
-        checker = "none"
+    checker = installed_version("yourdfpy") or "none"
     h.update(f"\0check {URDF_CHECK_VERSION}\0yourdfpy {checker}".encode())
     return cache_root() / "urdf-valid" / h.hexdigest()
 
@@ -471,7 +467,7 @@ def load_robot(
     if locked:
         model = reduced_model(model, locked)
     model.gravity.linear[:] = np.zeros(3) if gravity is None else np.asarray(gravity, float)
-    robot_name = str(source) if str(source) in known_robot_names() else urdf_path.stem
+    robot_name = str(source) if is_known_name(str(source)) else urdf_path.stem
     robot = Robot(robot_name, urdf_path, package_dirs, model, locked)
     _apply_changes(robot, inertia_overrides, payloads, damping or {})
     robot.data = model.createData()

@@ -17,7 +17,6 @@ whose stamp still matches loads the module without looking for the toolchain.
 from __future__ import annotations
 
 import hashlib
-import importlib.metadata as metadata
 import importlib.util
 import json
 import logging
@@ -107,6 +106,8 @@ class Toolchain:
 
 def _locate(dists: tuple[str, ...], suffix: str) -> Path | None:
     """The first file of the first installed distribution whose path ends with suffix."""
+    from importlib import metadata  # here: a warm start (stamped module) never needs it
+
     for dist in dists:
         try:
             files = metadata.files(dist) or []
@@ -222,6 +223,8 @@ def stamped_module(ext: Extension = ROLLOUT) -> Path | None:
 
 def build_key(toolchain: Toolchain, ext: Extension = ROLLOUT) -> str:
     """Hash of what the binary depends on: sources, pin and Python versions, command."""
+    from importlib import metadata
+
     h = ext.digest()
     h.update(metadata.version("pin").encode())
     h.update(sys.version.encode())
