@@ -7,7 +7,7 @@
 
 Importing ilc_pin does not import meshcat, matplotlib or any browser library. The names
 below load on first use (PEP 562), so `ilc-pin --help` and the command line's parser do
-not pay for numpy, Pinocchio or pydantic.
+not pay for numpy or Pinocchio.
 """
 
 from __future__ import annotations

@@ -9,16 +9,14 @@ with the same kind of message.
 from __future__ import annotations
 
 import difflib
-import json
 import re
 import types
 import typing
 from pathlib import Path
 from typing import Annotated, Any, Literal, Sequence, Union
 
-from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, NonNegativeFloat,
-                      PlainValidator, PositiveFloat, PositiveInt, ValidationError,
-                      model_validator)
+from .schema import (AfterValidator, Field, NonNegativeFloat, PlainValidator, PositiveFloat,
+                     PositiveInt, Section, ValidationError, model_validator)
 
 from .errors import ConfigError
 from .registry import in_data_package, is_known_name
@@ -71,16 +69,14 @@ PathStr = Annotated[str, AfterValidator(_path_text)]
 """A robot name or file path: no NUL character, at most 4096 characters."""
 
 
-class Strict(BaseModel):
+class Strict(Section):
     """Base of every config section: unknown keys are errors, values are frozen.
 
-    `parse_config` validates in pydantic's strict mode (on JSON-like data), so for every
-    section: booleans and strings are not numbers, a float is not an integer (an integer is
-    a float), a number is not a string. Literal integer choices (`law: 1`) refuse booleans
-    too (`parse_config` checks them after validation, since Python's True == 1).
+    Validation is strict (`schema.py`), for every section: booleans and strings are not
+    numbers, a float is not an integer (an integer is a float), a number is not a string,
+    numbers are finite. Literal integer choices (`law: 1`) refuse booleans too
+    (`parse_config` checks them after validation, since Python's True == 1).
     """
-
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 def _int_literals(annotation: Any) -> list[Any]:
@@ -700,7 +696,7 @@ def _fields_at(loc: tuple[Any, ...]) -> tuple[str, list[str]]:
             node = tagged
             continue
         node = _unwrap(node, part)
-        if isinstance(part, str) and isinstance(node, type) and issubclass(node, BaseModel) \
+        if isinstance(part, str) and isinstance(node, type) and issubclass(node, Section) \
                 and part in node.model_fields:
             path.append(part)
             node = node.model_fields[part].annotation
@@ -709,7 +705,7 @@ def _fields_at(loc: tuple[Any, ...]) -> tuple[str, list[str]]:
             args = typing.get_args(node)
             node = args[0] if args else node
     node = _unwrap(node, None)
-    keys = list(node.model_fields) if isinstance(node, type) and issubclass(node, BaseModel) else []
+    keys = list(node.model_fields) if isinstance(node, type) and issubclass(node, Section) else []
     return _format_loc(tuple(path)), keys
 
 
@@ -723,7 +719,7 @@ def _tagged_member(node: Any, tag: Any) -> Any:
     if typing.get_origin(node) not in _UNIONS:
         return None
     for member in typing.get_args(node):
-        if isinstance(member, type) and issubclass(member, BaseModel) and any(
+        if isinstance(member, type) and issubclass(member, Section) and any(
                 key in member.model_fields and tag in typing.get_args(
                     member.model_fields[key].annotation) for key in ("type", "law")):
             return member
@@ -738,7 +734,7 @@ def _unwrap(node: Any, tag: Any) -> Any:
             node = typing.get_args(node)[0]
         elif origin in _UNIONS:
             members = [a for a in typing.get_args(node) if a is not type(None)]
-            models = [a for a in members if isinstance(a, type) and issubclass(a, BaseModel)]
+            models = [a for a in members if isinstance(a, type) and issubclass(a, Section)]
             match = [a for a in models if "type" in a.model_fields
                      and tag in typing.get_args(a.model_fields["type"].annotation)]
             node = match[0] if match else (models[0] if len(models) == 1 else members[0])
@@ -796,7 +792,7 @@ def _tag_choices(loc: tuple[Any, ...], key: str) -> list[Any]:
     node: Any = Config
     for part in loc:
         node = _unwrap(node, None)
-        if isinstance(node, type) and issubclass(node, BaseModel) and part in node.model_fields:
+        if isinstance(node, type) and issubclass(node, Section) and part in node.model_fields:
             node = node.model_fields[part].annotation
         elif isinstance(part, int):
             inner = _unwrap(node, None)
@@ -806,7 +802,7 @@ def _tag_choices(loc: tuple[Any, ...], key: str) -> list[Any]:
         node = typing.get_args(node)[0]
     choices: list[Any] = []
     for member in typing.get_args(node):
-        if isinstance(member, type) and issubclass(member, BaseModel) and key in member.model_fields:
+        if isinstance(member, type) and issubclass(member, Section) and key in member.model_fields:
             choices += list(typing.get_args(member.model_fields[key].annotation))
     return choices
 
@@ -815,9 +811,9 @@ def parse_config(data: Any, base_dir: Path | None = None, source: str = "config"
     """Validate plain data (as loaded from YAML) into a `Config`; relative URDF and .npy
     paths are made absolute against base_dir.
 
-    Validation is pydantic's strict mode on the data as JSON: every section (see `Strict`)
-    refuses booleans and strings for numbers and floats for integers, while a list still
-    reads as a tuple and an integer as a float (so a resolved config loads again).
+    Validation is strict (see `Strict`): booleans and strings are not numbers, floats are
+    not integers, while a list still reads as a tuple and an integer as a float (so a
+    resolved config loads again).
     """
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: expected a mapping of keys at the top level, got "
@@ -827,7 +823,7 @@ def parse_config(data: Any, base_dir: Path | None = None, source: str = "config"
     except YamlError as exc:
         raise ConfigError(f"{source}: {exc}") from None
     try:
-        cfg = Config.model_validate_json(json.dumps(data), strict=True)
+        cfg = Config.model_validate(data)
     except ValidationError as exc:
         msgs = [_describe(e) for e in exc.errors()]
         raise ConfigError(f"{source}: invalid configuration:\n  - " + "\n  - ".join(msgs)) from None
@@ -843,13 +839,14 @@ def parse_config(data: Any, base_dir: Path | None = None, source: str = "config"
 
 
 def _bool_for_int_choice(model: Any, raw: Any, loc: tuple[Any, ...]) -> str | None:
-    """Pydantic takes `true` for `Literal[1, 2]` (True == 1): find such a value, walking
-    the validated model along its input data; a message naming its path, or None."""
+    """Validation takes `true` for `Literal[1, 2]` (True == 1, as in pydantic): find such a
+    value, walking the validated model along its input data; a message naming its path,
+    or None."""
     if isinstance(model, (list, tuple)) and isinstance(raw, list):
         for i, (m, r) in enumerate(zip(model, raw)):
             if (found := _bool_for_int_choice(m, r, loc + (i,))) is not None:
                 return found
-    if not (isinstance(model, BaseModel) and isinstance(raw, dict)):
+    if not (isinstance(model, Section) and isinstance(raw, dict)):
         return None
     for name, field in type(model).model_fields.items():
         value = raw.get(name)

@@ -1,7 +1,7 @@
 """Overrides: set one config value by its path, `feedback.Kp=[400, 400]` or
 `learning.updates[0].R=1e-6` (`ilc-pin run --set`, and every sweep member).
 
-A path is walked along the config schema (the pydantic models of `config.py`) and the
+A path is walked along the config schema (the sections of `config.py`) and the
 YAML data at the same time, so a misspelt part is named together with what exists there
 before anything runs. The value is YAML (read like config files, `safe_yaml.py`: `1e-6`
 is a number) and the whole config is then validated as if it had been written in the file.
@@ -17,9 +17,9 @@ import typing
 from typing import Annotated, Any, Iterable, Union
 
 import yaml
-from pydantic import BaseModel
 
 from .errors import ConfigError
+from .schema import Section
 
 Part = Union[str, int]
 
@@ -69,7 +69,7 @@ def parse_override(text: str) -> tuple[str, Any]:
     return path.strip(), parse_value(value)
 
 
-def set_path(data: dict[str, Any], path: str, value: Any, schema: type[BaseModel]) -> None:
+def set_path(data: dict[str, Any], path: str, value: Any, schema: type[Section]) -> None:
     """Set `path` in the config data (in place), checking every part against `schema`."""
     parts = parse_path(path)
     node, annotation = data, schema
@@ -82,7 +82,7 @@ def set_path(data: dict[str, Any], path: str, value: Any, schema: type[BaseModel
 
 
 def apply_overrides(data: dict[str, Any], overrides: Iterable[tuple[str, Any]],
-                    schema: type[BaseModel]) -> dict[str, Any]:
+                    schema: type[Section]) -> dict[str, Any]:
     """A copy of `data` with each (path, value) set, in order."""
     out = copy.deepcopy(data)
     for path, value in overrides:
@@ -107,10 +107,10 @@ def _members(annotation: Any) -> list[Any]:
 
 
 def _is_model(t: Any) -> bool:
-    return isinstance(t, type) and issubclass(t, BaseModel)
+    return isinstance(t, type) and issubclass(t, Section)
 
 
-def _pick_model(models: list[type[BaseModel]], node: Any) -> type[BaseModel] | None:
+def _pick_model(models: list[type[Section]], node: Any) -> type[Section] | None:
     """The member of a tagged union that the data's `type` / `law` selects."""
     if len(models) == 1:
         return models[0]

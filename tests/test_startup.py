@@ -151,3 +151,18 @@ def test_inertia_overrides_do_not_import_yourdfpy(cache: Path) -> None:
     code = ("from ilc_pin.robot import InertiaOverride, load_robot\n"
             "load_robot('panda', inertia_overrides=[InertiaOverride('panda_link3', 1.2)])")
     assert "yourdfpy" not in imported_after(code, {"ILC_PIN_CACHE": str(cache)})
+
+
+def test_a_run_imports_neither_importlib_metadata_nor_a_validation_library(
+        tmp_path: Path) -> None:
+    """importlib.metadata (with the email parser behind it) and a schema library's
+    validators cost a third of a short run's start-up; a warm run needs neither."""
+    def run(out: str) -> set[str]:
+        return imported_after(f"from ilc_pin.learn import run_config\n"
+                              f"run_config({str(ROOT / 'configs/paper/ex1b_law2b.yaml')!r}, "
+                              f"{str(tmp_path / out)!r})")
+
+    run("first")  # builds what is not built yet, fills the URDF check's cache
+    loaded = run("second")
+    assert "ilc_pin" in loaded and "pinocchio" in loaded  # it did run
+    assert "pydantic" not in loaded and "email" not in loaded

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import ast
 import itertools
-import json
 import math
 import operator
 import re
@@ -34,12 +33,12 @@ from pathlib import Path
 from typing import Annotated, Any, Iterator, Literal
 
 import numpy as np
-from pydantic import Field, PositiveInt, ValidationError, model_validator
 
 from ..config import Config, Strict, parse_config
 from ..errors import ConfigError
 from ..overrides import apply_overrides, format_path, format_value, parse_path
 from ..safe_yaml import YamlError, check_plain, read_yaml_file
+from ..schema import Field, PositiveInt, ValidationError, model_validator
 
 
 class RangeCfg(Strict):
@@ -260,7 +259,7 @@ def parse_sweep(data: Any, base_dir: Path, source: str = "sweep") -> Sweep:
                           f"{type(data).__name__}")
     try:
         check_plain(data)
-        cfg = SweepCfg.model_validate_json(json.dumps(data), strict=True)
+        cfg = SweepCfg.model_validate(data)
     except YamlError as exc:
         raise ConfigError(f"{source}: {exc}") from None
     except ValidationError as exc:
