@@ -20,7 +20,7 @@ or lowers them.
 from __future__ import annotations
 
 import logging
-import shutil
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -102,7 +102,8 @@ def _free_mb(path: Path) -> float | None:
     for p in [path, *path.absolute().parents]:
         if p.exists():
             try:
-                return shutil.disk_usage(p).free / 1e6
+                st = os.statvfs(p)  # shutil.disk_usage's free, without importing shutil
+                return st.f_bavail * st.f_frsize / 1e6
             except OSError:
                 return None
     return None

@@ -21,14 +21,8 @@ import importlib.util
 import json
 import logging
 import os
-import re
-import resource
-import shutil
-import subprocess
 import sys
 import sysconfig
-import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -128,6 +122,8 @@ def _require(dists: tuple[str, ...], suffix: str, hint: str) -> Path:
 
 def _cmake_defines(targets_file: Path | None) -> tuple[str, ...]:
     """INTERFACE_COMPILE_DEFINITIONS of CMAKE_TARGETS, generator expressions dropped."""
+    import re  # this and the build's other modules load only when building: start-up time
+
     if targets_file is None:
         log.debug("pinocchioTargets.cmake not found; using the known definitions")
         return FALLBACK_DEFINES
@@ -144,6 +140,8 @@ def _cmake_defines(targets_file: Path | None) -> tuple[str, ...]:
 
 def find_toolchain() -> Toolchain:
     """Compiler, include and library folders, definitions; raises BuildError if incomplete."""
+    import shutil
+
     cxx = shutil.which(os.environ.get("CXX", "g++"))
     if cxx is None:
         raise BuildError(f"no C++ compiler ({os.environ.get('CXX', 'g++')}) on PATH")
@@ -280,6 +278,12 @@ def build(force: bool = False, ext: Extension = ROLLOUT) -> BuildReport:
 def _compile(toolchain: Toolchain, target: Path, force: bool,
              ext: Extension = ROLLOUT) -> BuildReport:
     """Compile into a temporary folder, self-check, then rename it into place."""
+    import resource
+    import shutil
+    import subprocess
+    import tempfile
+    import time
+
     tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=target.parent.parent))
     try:
         start = time.perf_counter()
@@ -311,6 +315,8 @@ def _compile(toolchain: Toolchain, target: Path, force: bool,
 def _self_check(path: Path, ext: Extension = ROLLOUT) -> None:
     """Load the new module in a child process and compare it with pin's own functions: a
     define or alignment mismatch with pin's build would crash or disagree there, not here."""
+    import subprocess
+
     try:
         proc = subprocess.run([sys.executable, str(HERE / "selfcheck.py"), str(path),
                                ext.name], capture_output=True, text=True, timeout=300)
