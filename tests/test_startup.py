@@ -166,3 +166,16 @@ def test_a_run_imports_neither_importlib_metadata_nor_a_validation_library(
     loaded = run("second")
     assert "ilc_pin" in loaded and "pinocchio" in loaded  # it did run
     assert "pydantic" not in loaded and "email" not in loaded
+
+
+def test_the_program_freezes_what_is_left_before_the_interpreter_exits() -> None:
+    """`python -m ilc_pin` and the console script end through cli.entry: main's exit code,
+    then gc.freeze, so the collections at exit skip every module's objects."""
+    assert 'ilc-pin = "ilc_pin.cli:entry"' in (ROOT / "pyproject.toml").read_text()
+    assert "entry()" in (ROOT / "ilc_pin" / "__main__.py").read_text()
+    probe = ("import gc, sys\nfrom ilc_pin.cli import entry\n"
+             "sys.argv = ['ilc-pin', '--debug']\ncode = entry()\n"
+             "print(code, gc.get_freeze_count() > 0)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, cwd=ROOT)
+    assert out.stdout.split()[-2:] == ["2", "True"]  # no command: help and exit code 2
