@@ -151,3 +151,31 @@ def test_inertia_overrides_do_not_import_yourdfpy(cache: Path) -> None:
     code = ("from ilc_pin.robot import InertiaOverride, load_robot\n"
             "load_robot('panda', inertia_overrides=[InertiaOverride('panda_link3', 1.2)])")
     assert "yourdfpy" not in imported_after(code, {"ILC_PIN_CACHE": str(cache)})
+
+
+def test_a_run_imports_neither_importlib_metadata_nor_a_validation_library(
+        tmp_path: Path) -> None:
+    """importlib.metadata (with the email parser behind it) and a schema library's
+    validators cost a third of a short run's start-up; a warm run needs neither."""
+    def run(out: str) -> set[str]:
+        return imported_after(f"from ilc_pin.learn import run_config\n"
+                              f"run_config({str(ROOT / 'configs/paper/ex1b_law2b.yaml')!r}, "
+                              f"{str(tmp_path / out)!r})")
+
+    run("first")  # builds what is not built yet, fills the URDF check's cache
+    loaded = run("second")
+    assert "ilc_pin" in loaded and "pinocchio" in loaded  # it did run
+    assert "pydantic" not in loaded and "email" not in loaded
+
+
+def test_the_program_freezes_what_is_left_before_the_interpreter_exits() -> None:
+    """`python -m ilc_pin` and the console script end through cli.entry: main's exit code,
+    then gc.freeze, so the collections at exit skip every module's objects."""
+    assert 'ilc-pin = "ilc_pin.cli:entry"' in (ROOT / "pyproject.toml").read_text()
+    assert "entry()" in (ROOT / "ilc_pin" / "__main__.py").read_text()
+    probe = ("import gc, sys\nfrom ilc_pin.cli import entry\n"
+             "sys.argv = ['ilc-pin', '--debug']\ncode = entry()\n"
+             "print(code, gc.get_freeze_count() > 0)")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=True, cwd=ROOT)
+    assert out.stdout.split()[-2:] == ["2", "True"]  # no command: help and exit code 2
