@@ -30,12 +30,24 @@ CONFIG = ROOT / "configs" / "paper" / "ex1b_law2b.yaml"
 BASELINE = ROOT / "benchmarks" / "baseline_ex1b_numpy.py"
 
 
+#: The children's environment: bytecode may be read and written (see the docstring).
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
+def compile_package(py: str) -> None:
+    """Compile the bytecode of the ilc_pin the children import, as pip install would."""
+    where = subprocess.run([py, "-c", "import ilc_pin; print(ilc_pin.__file__)"], check=True,
+                           capture_output=True, text=True, cwd=ROOT, env=ENV).stdout.strip()
+    subprocess.run([py, "-m", "compileall", "-q", str(Path(where).parent)], check=True,
+                   cwd=ROOT, env=ENV)
+
+
 def timed(cmd: list[str]) -> tuple[float, float]:
     """(wall, CPU) seconds of one run of cmd, CPU = user + system of the child (output
     discarded; a failure stops the benchmark)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=ROOT, env=ENV)
     elapsed = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return elapsed, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -52,7 +64,8 @@ def main() -> None:
     py = sys.executable
     from ilc_pin.cli import COMMANDS
 
-    subprocess.run([py, "-m", "ilc_pin.fast"], check=True, stdout=subprocess.DEVNULL)
+    subprocess.run([py, "-m", "ilc_pin.fast"], check=True, stdout=subprocess.DEVNULL, env=ENV)
+    compile_package(py)
     tmp = Path(tempfile.mkdtemp())
     run = [py, "-m", "ilc_pin", "run", str(CONFIG), "--quiet", "--out"]
     wall(run + [str(tmp / "warm")])  # fills the URDF check's cache, like any earlier run
