@@ -37,6 +37,7 @@ import numpy as np
 import yaml
 
 from .errors import ResultsError
+from .npz import npz_bytes
 from .trial import Trial
 from .writer import Writer
 
@@ -105,13 +106,15 @@ def trial_path(directory: Path, index: int) -> Path:
 
 
 def write_trial(directory: Path, trial: Trial, writer: Writer | None = None) -> Path:
-    """Atomically write one trial record; returns its path."""
+    """Atomically write one trial record; returns its path. The archive is built in memory
+    (`npz.npz_bytes`: the arrays np.savez would store) and written in one piece."""
     arrays = {name: getattr(trial, name) for name in TRIAL_FIELDS}
     arrays |= {f"extra_{k}": v for k, v in trial.extra.items()}
     arrays |= {"J": np.float64(trial.J), "diverged": np.bool_(trial.diverged),
                "phase": np.str_(trial.phase), "index": np.int64(trial.index)}
-    return atomic_write(trial_path(directory, trial.index),
-                        lambda f: np.savez(f, **arrays), ".npz", writer)
+    data = npz_bytes(arrays)
+    return atomic_write(trial_path(directory, trial.index), lambda f: f.write(data), ".npz",
+                        writer)
 
 
 def write_json(path: Path, data: dict[str, Any], writer: Writer | None = None) -> None:

@@ -150,6 +150,25 @@ def test_export_html_of_a_run_whose_first_trial_is_damaged_is_one_paragraph(
     assert not (tmp_path / "r.html").exists()
 
 
+def test_trial_files_written_by_np_savez_read_back_like_the_ones_written_now(run_dir
+                                                                           ) -> None:
+    """Folders written before trials were built in memory (np.savez streamed into the
+    file) read, check and resume alike."""
+    paths = sorted((run_dir / "trials").glob("trial_*.npz"))
+    now = [read_trial(p) for p in paths]
+    for p in paths:
+        _rewrite(p)  # through np.savez, as the old writer did
+    before = [read_trial(p) for p in paths]
+    for a, b in zip(now, before):
+        for name in ("t", "q", "v", "u_ff", "u_fb", "u", "y", "r", "e"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+        assert (a.index, a.J, a.diverged, a.phase) == (b.index, b.J, b.diverged, b.phase)
+        assert a.extra.keys() == b.extra.keys()
+    assert [t.J for t in load_run(run_dir).trials] == [t.J for t in now]
+    assert main(["run", str(run_dir / "config.yaml"), "--out", str(run_dir), "--resume",
+                 "--quiet"]) == 0
+
+
 def test_a_fifo_under_a_trials_name_is_never_opened(run_dir) -> None:
     damage("a FIFO", trial_path(run_dir, 3), None)
     for command in (["plot", run_dir], ["run", DATA / "planar_joint.yaml", "--out", run_dir,
