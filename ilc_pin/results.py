@@ -38,6 +38,7 @@ import yaml
 
 from .errors import ResultsError
 from .npz import npz_bytes
+from .safe_yaml import dump_yaml
 from .trial import Trial
 from .writer import Writer
 
@@ -48,6 +49,8 @@ SCALARS = ("J", "diverged", "phase", "index")
 TRIAL_NAME = re.compile(r"trial_(\d{4,})\.npz")
 #: Temporary files of `_atomic_write` (glob patterns, relative to the result folder).
 LEFTOVERS = (".summary.json.*", ".config.yaml.*", "trials/.trial_*.npz.*")
+#: yaml.safe_load's loader, on libyaml when PyYAML has it.
+SAFE_LOADER = yaml.CSafeLoader if yaml.__with_libyaml__ else yaml.SafeLoader
 #: stop_reason of a run that has not ended: a trial may be on disk before the summary.
 UNFINISHED = ("running", "interrupted")
 
@@ -123,7 +126,7 @@ def write_json(path: Path, data: dict[str, Any], writer: Writer | None = None) -
 
 
 def write_config(directory: Path, config: dict[str, Any], writer: Writer | None = None) -> None:
-    text = yaml.safe_dump(config, sort_keys=False).encode()
+    text = dump_yaml(config).encode()
     atomic_write(Path(directory) / "config.yaml", lambda f: f.write(text), ".yaml", writer)
 
 
@@ -394,7 +397,7 @@ def read_config(directory: Path) -> dict[str, Any]:
         raise ResultsError(f"{directory} is not an ilc-pin result folder: it has no "
                            "config.yaml (give the folder written by `ilc-pin run --out DIR`)")
     try:
-        config = yaml.safe_load(config_path.read_text())
+        config = yaml.load(config_path.read_text(), Loader=SAFE_LOADER)
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise ResultsError(f"cannot read {config_path}: {exc}") from exc
     if not isinstance(config, dict):

@@ -9,6 +9,13 @@ keys and non-finite numbers are errors naming where they are. Numbers written li
 read as numbers (YAML 1.2), not as the string "1e-3" of YAML 1.1.
 
 Every problem raises `YamlError(message)`; callers prefix it with the file's name.
+
+With libyaml (PyYAML's C extension, `yaml.__with_libyaml__`) the text is scanned and
+composed in C and only constructed in Python (`CStrictLoader`): the same rules, checked by
+the same Python code, in a fraction of the time; without it, the pure-Python
+`StrictLoader`. libyaml's composer is recursive C code, so the depth bound is checked
+first, on a token scan of its own. `dump_yaml` writes plain data with the C emitter
+likewise.
 """
 
 from __future__ import annotations
@@ -35,10 +42,8 @@ class YamlError(ValueError):
     """The text is not YAML a config can be read from; the message says where and why."""
 
 
-class StrictLoader(yaml.SafeLoader):
-    """SafeLoader that refuses duplicate keys and reads `1e-3` as a float."""
-
-    yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+class _Strict:
+    """Refuses duplicate keys and names values it cannot construct (mixed into a loader)."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         if isinstance(node, yaml.MappingNode):
@@ -46,7 +51,7 @@ class StrictLoader(yaml.SafeLoader):
             for key_node, _ in node.value:
                 if key_node.tag == _MERGE or not isinstance(key_node, yaml.ScalarNode):
                     continue
-                key = self.construct_object(key_node)
+                key = self.construct_object(key_node)  # type: ignore[attr-defined]
                 line = key_node.start_mark.line + 1
                 try:
                     first = seen.get(key)
@@ -58,21 +63,45 @@ class StrictLoader(yaml.SafeLoader):
                         None, None, f"duplicate key '{_cut(key)}' in lines {first} and {line}; "
                         "a key may appear once in a mapping (the second would silently "
                         "replace the first): keep one", key_node.start_mark)
-        return super().construct_mapping(node, deep)
+        return super().construct_mapping(node, deep)  # type: ignore[misc]
 
     def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
         try:
-            return super().construct_object(node, deep)
+            return super().construct_object(node, deep)  # type: ignore[misc]
         except (ValueError, TypeError, OverflowError) as exc:  # e.g. !!int 'abc'
             raise yaml.constructor.ConstructorError(
                 None, None, f"cannot read the value {_cut(node.value)!r} tagged {node.tag}: "
                 f"{exc}", node.start_mark) from None
 
 
+class StrictLoader(_Strict, yaml.SafeLoader):
+    """SafeLoader that refuses duplicate keys and reads `1e-3` as a float."""
+
+    yaml_implicit_resolvers = {k: list(v)
+                               for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+
+
 StrictLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
     list("-+0123456789"))
+
+CStrictLoader: type | None = None
+if yaml.__with_libyaml__:
+    class CStrictLoader(_Strict, yaml.CSafeLoader):  # type: ignore[no-redef]
+        """StrictLoader on libyaml's scanner, parser and composer."""
+
+        yaml_implicit_resolvers = {k: list(v)
+                                   for k, v in StrictLoader.yaml_implicit_resolvers.items()}
+
+#: The fastest loader PyYAML has here, and the dumper alike.
+LOADER: type = CStrictLoader or StrictLoader
+DUMPER: type = yaml.CSafeDumper if yaml.__with_libyaml__ else yaml.SafeDumper
+
+
+def dump_yaml(data: Any) -> str:
+    """Plain data as block YAML, keys in their order (what yaml.safe_dump writes)."""
+    return yaml.dump(data, Dumper=DUMPER, sort_keys=False)
 
 
 def _cut(value: Any, limit: int = 60) -> str:
@@ -100,21 +129,27 @@ def read_yaml_file(path: Path) -> Any:
     return read_yaml(text)
 
 
-def read_yaml(text: str) -> Any:
-    """The plain data of YAML text (see the module docstring); `YamlError` on any problem."""
+def read_yaml(text: str, loader: type | None = None) -> Any:
+    """The plain data of YAML text (see the module docstring); `YamlError` on any problem.
+    loader: StrictLoader or CStrictLoader (default: LOADER)."""
     if "\x00" in text:
         raise YamlError("the text contains a NUL character; it is not a YAML text file")
+    loader = loader or LOADER
     try:
-        _check_depth(text)
-        loader = StrictLoader(text)
         try:
-            node = loader.get_single_node()
+            _check_depth(text, loader)
+        except UnicodeEncodeError:  # a lone surrogate: libyaml reads UTF-8 only
+            loader = StrictLoader  # which names the character and where it is
+            _check_depth(text, loader)
+        reader = loader(text)
+        try:
+            node = reader.get_single_node()
             if node is None:
                 return None
             _check_nodes(node)
-            data = loader.construct_document(node)
+            data = reader.construct_document(node)
         finally:
-            loader.dispose()
+            reader.dispose()
     except yaml.YAMLError as exc:
         raise YamlError(f"not valid YAML: {exc}") from None
     except RecursionError:  # _check_depth bounds nesting; this is a second guard
@@ -123,17 +158,23 @@ def read_yaml(text: str) -> Any:
     return data
 
 
-def _check_depth(text: str) -> None:
+def _check_depth(text: str, loader: type) -> None:
     """Bound nesting before anything recursive (the composer) sees the text."""
-    depth = 0
-    for token in yaml.scan(text, Loader=StrictLoader):
-        if isinstance(token, _OPEN):
-            depth += 1
-            if depth > MAX_DEPTH:
-                raise YamlError(f"nested more than {MAX_DEPTH} levels deep (line "
-                                f"{token.start_mark.line + 1}); a config is a few levels deep")
-        elif isinstance(token, _CLOSE):
-            depth -= 1
+    scanner = loader(text)
+    try:
+        depth = 0
+        while scanner.check_token():
+            token = scanner.get_token()
+            if isinstance(token, _OPEN):
+                depth += 1
+                if depth > MAX_DEPTH:
+                    raise YamlError(f"nested more than {MAX_DEPTH} levels deep (line "
+                                    f"{token.start_mark.line + 1}); a config is a few "
+                                    "levels deep")
+            elif isinstance(token, _CLOSE):
+                depth -= 1
+    finally:
+        scanner.dispose()
 
 
 def _children(node: yaml.Node) -> list[yaml.Node]:
