@@ -429,6 +429,44 @@ def _visual_geometry(model: pin.Model, urdf: Path, package_dirs: Sequence[Path]
         shutil.rmtree(cleaned.parent, ignore_errors=True)
 
 
+#: Models built from URDFs in this process, by (path, content): a run loads the same URDF
+#: for the learner, the plant and the budget; each gets a copy (`urdf_model`).
+_BUILT: dict[tuple[str, bytes], pin.Model] = {}
+_BUILT_MAX = 8
+
+
+def urdf_model(urdf_path: Path) -> pin.Model:
+    """A new `pin.Model` of the URDF at urdf_path (its own copy): checked (`validate_urdf`)
+    and built by Pinocchio once per path and content in a process."""
+    try:
+        key = (str(urdf_path), urdf_path.read_bytes())
+    except OSError as exc:
+        raise RobotError(f"cannot read URDF {urdf_path}: {exc}") from exc
+    built = _BUILT.get(key)
+    if built is None:
+        validate_urdf(urdf_path)
+        built = _build(urdf_path)
+        while len(_BUILT) >= _BUILT_MAX:
+            del _BUILT[next(iter(_BUILT))]
+        _BUILT[key] = built
+    return pin.Model(built)
+
+
+def _build(urdf_path: Path) -> pin.Model:
+    from .urdf_check import native_stderr
+
+    try:
+        with native_stderr() as said:  # urdfdom prints on fd 2; say it in the error instead
+            model = pin.buildModelFromUrdf(str(urdf_path))
+    except Exception as exc:
+        detail = f" (urdfdom: {' '.join(said[0].split())[:500]})" if said and said[0] else ""
+        raise RobotError(f"Pinocchio cannot build a model from {urdf_path}: {exc}{detail}; "
+                         "check the file against the URDF format") from exc
+    if said and said[0]:
+        log.debug("urdfdom on %s: %s", urdf_path, said[0])
+    return model
+
+
 def load_robot(
     source: str | Path,
     *,
@@ -450,18 +488,7 @@ def load_robot(
     `damping` replaces the URDF viscous friction of named joints [N m s/rad].
     """
     urdf_path, package_dirs, default_locked, default_active = resolve_urdf(source, base_dir)
-    validate_urdf(urdf_path)
-    from .urdf_check import native_stderr
-
-    try:
-        with native_stderr() as said:  # urdfdom prints on fd 2; say it in the error instead
-            model = pin.buildModelFromUrdf(str(urdf_path))
-    except Exception as exc:
-        detail = f" (urdfdom: {' '.join(said[0].split())[:500]})" if said and said[0] else ""
-        raise RobotError(f"Pinocchio cannot build a model from {urdf_path}: {exc}{detail}; "
-                         "check the file against the URDF format") from exc
-    if said and said[0]:
-        log.debug("urdfdom on %s: %s", urdf_path, said[0])
+    model = urdf_model(urdf_path)
     locked = _locked(model, str(source), locked_joints, active_joints, default_locked,
                      default_active)
     if locked:

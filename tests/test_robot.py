@@ -142,3 +142,32 @@ def test_a_urdf_given_by_path_finds_its_package_meshes() -> None:
     geom = robot.visual_model()
     assert geom.ngeoms > 0
     assert all(Path(g.meshPath).is_file() for g in geom.geometryObjects if g.meshPath)
+
+
+def test_a_urdf_loaded_again_is_built_once_and_each_robot_owns_its_model(monkeypatch) -> None:
+    import pinocchio as pin
+
+    load_robot("planar_3link")  # built (or found built) before counting
+    built = []
+    real = pin.buildModelFromUrdf
+    monkeypatch.setattr(pin, "buildModelFromUrdf", lambda *a: built.append(a) or real(*a))
+    learner = load_robot("planar_3link")
+    plant = load_robot("planar_3link", payloads=[Payload("link3", 1.5, (0.1, 0.0, 0.0))])
+    assert built == []  # the same content: copied, not parsed again
+    assert learner.model is not plant.model
+    fresh = load_robot("planar_3link")
+    masses = [sum(i.mass for i in r.model.inertias) for r in (learner, plant, fresh)]
+    assert masses[1] == pytest.approx(masses[0] + 1.5) and masses[2] == masses[0]
+
+
+def test_a_urdf_rewritten_in_place_is_checked_and_built_again(tmp_path) -> None:
+    text = (Path(__file__).parent.parent / "robots" / "planar_2link.urdf").read_text()
+    path = tmp_path / "arm.urdf"
+    path.write_text(text)
+    assert '<mass value="2"/>' in text
+    before = sum(i.mass for i in load_robot(path).model.inertias)
+    path.write_text(text.replace('<mass value="2"/>', '<mass value="3"/>', 1))
+    assert sum(i.mass for i in load_robot(path).model.inertias) == pytest.approx(before + 1)
+    path.write_text(text.replace('<mass value="2"/>', '<mass value="-1"/>', 1))
+    with pytest.raises(RobotError):
+        load_robot(path)
