@@ -15,7 +15,7 @@ import hashlib
 import logging
 import os
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -120,12 +120,17 @@ def package_dirs_for(urdf: Path) -> list[Path]:
 URDF_CHECK_VERSION = 3
 
 
+@lru_cache(maxsize=1)
+def _checker_version() -> str:
+    """yourdfpy's installed version (read once: it lists the site-packages folder)."""
+    return installed_version("yourdfpy") or "none"
+
+
 def urdf_stamp(path: Path) -> Path:
     """Where a passed check of this URDF's exact content is remembered: a hash of the bytes,
     the check's version and yourdfpy's version (cache_root()/urdf-valid/<sha256>)."""
     h = hashlib.sha256(path.read_bytes())
-    checker = installed_version("yourdfpy") or "none"
-    h.update(f"\0check {URDF_CHECK_VERSION}\0yourdfpy {checker}".encode())
+    h.update(f"\0check {URDF_CHECK_VERSION}\0yourdfpy {_checker_version()}".encode())
     return cache_root() / "urdf-valid" / h.hexdigest()
 
 
@@ -429,9 +434,10 @@ def _visual_geometry(model: pin.Model, urdf: Path, package_dirs: Sequence[Path]
         shutil.rmtree(cleaned.parent, ignore_errors=True)
 
 
-#: Models built from URDFs in this process, by (path, content): a run loads the same URDF
-#: for the learner, the plant and the budget; each gets a copy (`urdf_model`).
-_BUILT: dict[tuple[str, bytes], pin.Model] = {}
+#: Models built from URDFs in this process, by path and check stamp (the content's hash
+#: in the cache folder): a run loads the same URDF for the budget, the learner and the
+#: plant; each gets a copy (`urdf_model`).
+_BUILT: dict[tuple[str, Path], pin.Model] = {}
 _BUILT_MAX = 8
 
 
@@ -439,7 +445,7 @@ def urdf_model(urdf_path: Path) -> pin.Model:
     """A new `pin.Model` of the URDF at urdf_path (its own copy): checked (`validate_urdf`)
     and built by Pinocchio once per path and content in a process."""
     try:
-        key = (str(urdf_path), urdf_path.read_bytes())
+        key = (str(urdf_path), urdf_stamp(urdf_path))
     except OSError as exc:
         raise RobotError(f"cannot read URDF {urdf_path}: {exc}") from exc
     built = _BUILT.get(key)
