@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import subprocess
 import sys
@@ -10,7 +12,7 @@ import pytest
 import yaml
 
 from conftest import PAPER, paper_config
-from ilc_pin.cli import main
+from ilc_pin.cli import COMMANDS, build_parser, command_in, main
 
 
 def cli(*args, cwd=None):
@@ -162,3 +164,33 @@ def test_reproduce_in_parallel_gives_the_table_of_the_serial_run(tmp_path) -> No
     assert table(parallel.read_text()) == table(serial) and len(table(serial)) == 3
     assert sorted(ln.split("]")[0] for ln in lines if ln.startswith("[")) == ["[1/3", "[2/3",
                                                                               "[3/3"]
+
+
+def parse(parser, argv):
+    """(exit code or None, stdout, stderr, parsed namespace without func) of parse_args."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            ns = vars(parser.parse_args(argv))
+            code = None
+        except SystemExit as exc:
+            ns, code = {}, exc.code
+    return code, out.getvalue(), err.getvalue(), {k: v for k, v in ns.items() if k != "func"}
+
+
+ARGVS = [["--help"], [], ["--no-such-option"], ["x", "y", "z"], ["dir"], ["dir", "--quiet"],
+         ["cfg.yaml", "--out", "o", "--resume"], ["--set", "a=1"]]
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_the_parser_of_one_subcommand_answers_like_the_whole_parser(command) -> None:
+    for argv in ([command] + a for a in ARGVS):
+        assert command_in(argv) == command and command_in(["--debug"] + argv) == command
+        whole, one = parse(build_parser(), argv), parse(build_parser(command), argv)
+        assert one == whole, argv
+
+
+@pytest.mark.parametrize("argv", [[], ["--help"], ["-h", "run"], ["--version"], ["compare"],
+                                  ["--deb", "run"], ["runn", "x"], ["--", "run"]])
+def test_help_version_and_other_names_use_the_whole_parser(argv) -> None:
+    assert command_in(argv) is None

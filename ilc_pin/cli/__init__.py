@@ -3,7 +3,8 @@ and a thin `cmd_*` over the Python API; `main(argv)` dispatches.
 
 Errors a user can cause (`IlcError`) print one paragraph and exit with code 2; `--debug`
 shows the traceback. Ctrl-C during a run keeps every finished trial (exit code 130).
-Building the parser imports no subcommand's heavy dependencies (meshcat, matplotlib).
+Building the parser imports no subcommand's heavy dependencies (meshcat, matplotlib). To
+run one subcommand, only that subcommand's parser is built (`command_in`).
 """
 
 from __future__ import annotations
@@ -27,7 +28,9 @@ EPILOG = """examples:
 """
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The `ilc-pin` parser with every subcommand, or only the subcommand `only` (which
+    parses that subcommand's arguments and prints its help alike)."""
     parser = argparse.ArgumentParser(
         prog="ilc-pin",
         description="Iterative learning control for URDF robot arms on Pinocchio: each trial "
@@ -36,13 +39,24 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks and debug logs")
     parser.add_argument("--version", action="version", version=f"ilc-pin {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMANDS:
+    for name in (only,) if only else COMMANDS:
         importlib.import_module(f"{__name__}.{name}").register(sub)
     return parser
 
 
+def command_in(argv: Sequence[str]) -> str | None:
+    """The subcommand argv runs, if nothing before it needs the whole parser: only
+    `--debug` may come first (`--help`, `--version`, an abbreviation or an unknown name
+    are answered by the whole parser, which lists every subcommand)."""
+    for arg in argv:
+        if arg != "--debug":
+            return arg if arg in COMMANDS else None
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(command_in(argv))
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
