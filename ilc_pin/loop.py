@@ -11,6 +11,7 @@ disk before the next starts, so `resume` continues exactly where an interrupted 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -281,15 +282,16 @@ class LearningLoop:
                 detail: str | None = None) -> dict[str, Any]:
         """The summary.json content after these trials with stop reason `reason`."""
         trials = [self._record(t) for t in history]
+        J = [results.finite_or_none(t.J) for t in trials]
+        best = min((i for i, j in enumerate(J) if j is not None), key=J.__getitem__,
+                   default=None)  # the first of the smallest finite J
         summary: dict[str, Any] = {
             "iterations": max(len(trials) - 1, 0),
-            "J": [results.finite_or_none(t.J) for t in trials],
+            "J": J,
             "stop_reason": reason,
             "converged": reason == "converged",
-            "best_J": results.finite_or_none(_best(trials)),
-            "best_trial": int(np.nanargmin([t.J if np.isfinite(t.J) else np.inf
-                                            for t in trials]))
-            if any(np.isfinite(t.J) for t in trials) else None,
+            "best_J": None if best is None else J[best],
+            "best_trial": best,
             "phases": [t.phase for t in trials],
         }
         if detail is not None:
@@ -316,5 +318,5 @@ def _close(writer: Writer, out_dir: Path) -> None:
 
 
 def _best(trials: Sequence[TrialRecord]) -> float:
-    finite = [t.J for t in trials if np.isfinite(t.J)]
+    finite = [t.J for t in trials if math.isfinite(t.J)]
     return min(finite) if finite else float("nan")

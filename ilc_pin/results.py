@@ -25,6 +25,7 @@ from __future__ import annotations
 import errno
 import json
 import logging
+import math
 import os
 import re
 import stat
@@ -85,7 +86,8 @@ def atomic_write(path: str | Path, write: Callable[[Any], Any], suffix: str = ""
         return path
     tmp: str | None = None
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        if not path.parent.is_dir():
+            path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
         with os.fdopen(fd, "wb") as f:
             write(f)
@@ -132,7 +134,7 @@ def write_config(directory: Path, config: dict[str, Any], writer: Writer | None 
 
 def finite_or_none(x: float) -> float | None:
     """JSON has no NaN/inf: a diverged trial's J is written as null."""
-    return float(x) if np.isfinite(x) else None
+    return float(x) if math.isfinite(x) else None
 
 
 def remove_leftovers(directory: Path) -> list[Path]:

@@ -26,7 +26,8 @@ THREADS = 4
 def temporary_file(path: Path, write: Callable[[Any], Any], suffix: str) -> str:
     """Write through `write(file)` into a new temporary file beside path; returns its
     name. Nothing is fsynced or renamed yet."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.parent.is_dir():  # a stat: mkdir on an existing folder waits for its lock
+        path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
     try:
         with os.fdopen(fd, "wb") as f:
