@@ -25,6 +25,7 @@ from __future__ import annotations
 import errno
 import json
 import logging
+import math
 import os
 import re
 import stat
@@ -37,6 +38,8 @@ import numpy as np
 import yaml
 
 from .errors import ResultsError
+from .npz import npz_bytes
+from .safe_yaml import dump_yaml
 from .trial import Trial
 from .writer import Writer
 
@@ -47,6 +50,8 @@ SCALARS = ("J", "diverged", "phase", "index")
 TRIAL_NAME = re.compile(r"trial_(\d{4,})\.npz")
 #: Temporary files of `_atomic_write` (glob patterns, relative to the result folder).
 LEFTOVERS = (".summary.json.*", ".config.yaml.*", "trials/.trial_*.npz.*")
+#: yaml.safe_load's loader, on libyaml when PyYAML has it.
+SAFE_LOADER = yaml.CSafeLoader if yaml.__with_libyaml__ else yaml.SafeLoader
 #: stop_reason of a run that has not ended: a trial may be on disk before the summary.
 UNFINISHED = ("running", "interrupted")
 
@@ -81,7 +86,8 @@ def atomic_write(path: str | Path, write: Callable[[Any], Any], suffix: str = ""
         return path
     tmp: str | None = None
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        if not path.parent.is_dir():
+            path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
         with os.fdopen(fd, "wb") as f:
             write(f)
@@ -105,13 +111,15 @@ def trial_path(directory: Path, index: int) -> Path:
 
 
 def write_trial(directory: Path, trial: Trial, writer: Writer | None = None) -> Path:
-    """Atomically write one trial record; returns its path."""
+    """Atomically write one trial record; returns its path. The archive is built in memory
+    (`npz.npz_bytes`: the arrays np.savez would store) and written in one piece."""
     arrays = {name: getattr(trial, name) for name in TRIAL_FIELDS}
     arrays |= {f"extra_{k}": v for k, v in trial.extra.items()}
     arrays |= {"J": np.float64(trial.J), "diverged": np.bool_(trial.diverged),
                "phase": np.str_(trial.phase), "index": np.int64(trial.index)}
-    return atomic_write(trial_path(directory, trial.index),
-                        lambda f: np.savez(f, **arrays), ".npz", writer)
+    data = npz_bytes(arrays)
+    return atomic_write(trial_path(directory, trial.index), lambda f: f.write(data), ".npz",
+                        writer)
 
 
 def write_json(path: Path, data: dict[str, Any], writer: Writer | None = None) -> None:
@@ -120,13 +128,13 @@ def write_json(path: Path, data: dict[str, Any], writer: Writer | None = None) -
 
 
 def write_config(directory: Path, config: dict[str, Any], writer: Writer | None = None) -> None:
-    text = yaml.safe_dump(config, sort_keys=False).encode()
+    text = dump_yaml(config).encode()
     atomic_write(Path(directory) / "config.yaml", lambda f: f.write(text), ".yaml", writer)
 
 
 def finite_or_none(x: float) -> float | None:
     """JSON has no NaN/inf: a diverged trial's J is written as null."""
-    return float(x) if np.isfinite(x) else None
+    return float(x) if math.isfinite(x) else None
 
 
 def remove_leftovers(directory: Path) -> list[Path]:
@@ -391,7 +399,7 @@ def read_config(directory: Path) -> dict[str, Any]:
         raise ResultsError(f"{directory} is not an ilc-pin result folder: it has no "
                            "config.yaml (give the folder written by `ilc-pin run --out DIR`)")
     try:
-        config = yaml.safe_load(config_path.read_text())
+        config = yaml.load(config_path.read_text(), Loader=SAFE_LOADER)
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise ResultsError(f"cannot read {config_path}: {exc}") from exc
     if not isinstance(config, dict):

@@ -15,7 +15,7 @@ import hashlib
 import logging
 import os
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -120,12 +120,17 @@ def package_dirs_for(urdf: Path) -> list[Path]:
 URDF_CHECK_VERSION = 3
 
 
+@lru_cache(maxsize=1)
+def _checker_version() -> str:
+    """yourdfpy's installed version (read once: it lists the site-packages folder)."""
+    return installed_version("yourdfpy") or "none"
+
+
 def urdf_stamp(path: Path) -> Path:
     """Where a passed check of this URDF's exact content is remembered: a hash of the bytes,
     the check's version and yourdfpy's version (cache_root()/urdf-valid/<sha256>)."""
     h = hashlib.sha256(path.read_bytes())
-    checker = installed_version("yourdfpy") or "none"
-    h.update(f"\0check {URDF_CHECK_VERSION}\0yourdfpy {checker}".encode())
+    h.update(f"\0check {URDF_CHECK_VERSION}\0yourdfpy {_checker_version()}".encode())
     return cache_root() / "urdf-valid" / h.hexdigest()
 
 
@@ -429,6 +434,45 @@ def _visual_geometry(model: pin.Model, urdf: Path, package_dirs: Sequence[Path]
         shutil.rmtree(cleaned.parent, ignore_errors=True)
 
 
+#: Models built from URDFs in this process, by path and check stamp (the content's hash
+#: in the cache folder): a run loads the same URDF for the budget, the learner and the
+#: plant; each gets a copy (`urdf_model`).
+_BUILT: dict[tuple[str, Path], pin.Model] = {}
+_BUILT_MAX = 8
+
+
+def urdf_model(urdf_path: Path) -> pin.Model:
+    """A new `pin.Model` of the URDF at urdf_path (its own copy): checked (`validate_urdf`)
+    and built by Pinocchio once per path and content in a process."""
+    try:
+        key = (str(urdf_path), urdf_stamp(urdf_path))
+    except OSError as exc:
+        raise RobotError(f"cannot read URDF {urdf_path}: {exc}") from exc
+    built = _BUILT.get(key)
+    if built is None:
+        validate_urdf(urdf_path)
+        built = _build(urdf_path)
+        while len(_BUILT) >= _BUILT_MAX:
+            del _BUILT[next(iter(_BUILT))]
+        _BUILT[key] = built
+    return pin.Model(built)
+
+
+def _build(urdf_path: Path) -> pin.Model:
+    from .urdf_check import native_stderr
+
+    try:
+        with native_stderr() as said:  # urdfdom prints on fd 2; say it in the error instead
+            model = pin.buildModelFromUrdf(str(urdf_path))
+    except Exception as exc:
+        detail = f" (urdfdom: {' '.join(said[0].split())[:500]})" if said and said[0] else ""
+        raise RobotError(f"Pinocchio cannot build a model from {urdf_path}: {exc}{detail}; "
+                         "check the file against the URDF format") from exc
+    if said and said[0]:
+        log.debug("urdfdom on %s: %s", urdf_path, said[0])
+    return model
+
+
 def load_robot(
     source: str | Path,
     *,
@@ -450,18 +494,7 @@ def load_robot(
     `damping` replaces the URDF viscous friction of named joints [N m s/rad].
     """
     urdf_path, package_dirs, default_locked, default_active = resolve_urdf(source, base_dir)
-    validate_urdf(urdf_path)
-    from .urdf_check import native_stderr
-
-    try:
-        with native_stderr() as said:  # urdfdom prints on fd 2; say it in the error instead
-            model = pin.buildModelFromUrdf(str(urdf_path))
-    except Exception as exc:
-        detail = f" (urdfdom: {' '.join(said[0].split())[:500]})" if said and said[0] else ""
-        raise RobotError(f"Pinocchio cannot build a model from {urdf_path}: {exc}{detail}; "
-                         "check the file against the URDF format") from exc
-    if said and said[0]:
-        log.debug("urdfdom on %s: %s", urdf_path, said[0])
+    model = urdf_model(urdf_path)
     locked = _locked(model, str(source), locked_joints, active_joints, default_locked,
                      default_active)
     if locked:
