@@ -435,20 +435,23 @@ class RedundancyCfg(Strict):
 
 class NormOptimalCfg(Strict):
     """Norm-optimal ILC (learning/norm_optimal.py): minimise ||e_{i+1}||_Q^2 +
-    ||u_{i+1} - u_i||_R^2 + ||u_{i+1}||_S^2 on the linearization along the last trial.
+    ||u_{i+1} - u_i||_R^2 + ||u_{i+1}||_S^2 on the closed-loop linearization.
     Q: (2m x 2m) >= 0, R: (nv x nv) > 0, S: (nv x nv) >= 0 (each a number, a diagonal or a
     matrix); Q, R default to `auto` (gains.py: Q = diag(I, I / w^2) in the output's units,
     R = 0.1 G0^T Q_p G0 from the static gain G0 of the closed loop at q0);
-    solver: riccati (O(N), default) or lifted (dense, O(N^3)); linearize: last_trial
-    (exact, re-linearized along every trial) or prediction (once, along the learner's
-    model's prediction of the first trial: each update is only the affine Riccati sweep)."""
+    solver: riccati (O(N), default) or lifted (dense, O(N^3)); linearize: prediction
+    (default: once, before trial 0, along the learner's model's predicted trial, so each
+    update is only the affine Riccati sweep) or last_trial (exact, re-linearized along
+    every trial); model_updates (prediction only, default 2): exact updates learned on the
+    learner's own model before that trial is predicted (0: the first trial itself)."""
 
     law: Literal["norm_optimal"]
     Q: Union[Literal["auto"], Gain] = "auto"
     R: Union[Literal["auto"], Gain] = "auto"
     S: Gain = 0.0
     solver: Literal["riccati", "lifted"] = "riccati"
-    linearize: Literal["last_trial", "prediction"] = "last_trial"
+    linearize: Literal["last_trial", "prediction"] = "prediction"
+    model_updates: Annotated[int, Field(ge=0, le=20)] | None = None
 
 
 UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg], Field(discriminator="law")]

@@ -34,7 +34,7 @@ from .placement import Placement
 from .plant import KinematicPlant, Plant, TorquePlant
 from .reference import Circle, Cosine, RampStep, Reference
 from .robot import InertiaOverride, Payload, Robot, load_robot
-from .trial import TrialRunner
+from .trial import Trial, TrialRunner
 
 log = logging.getLogger(__name__)
 
@@ -203,9 +203,16 @@ def _auto_weights(cfg: Config, learner: LearnerModel, q0: np.ndarray,
     return Q, gains.norm_optimal_R(G0, G0_q, Q_p, lin.C[0][:m, :nv])
 
 
+#: Exact updates `linearize: prediction` learns on the learner's own model before it
+#: predicts the trial it linearizes along (config `model_updates`): the first trial's
+#: linearization alone learns slowly where the motion moves far from it (measured in the
+#: README, section "Norm-optimal ILC").
+MODEL_UPDATES = 2
+
+
 def build_update(u: UpdateCfg | NormOptimalCfg, path: str, learner: LearnerModel,
                  boundary: str, q0: np.ndarray, cfg: Config | None = None,
-                 freeze: Callable[[NormOptimal, str], None] | None = None) -> Update:
+                 freeze: Callable[[NormOptimal, str, int], None] | None = None) -> Update:
     """freeze(update, path): linearizes a `linearize: prediction` update once."""
     nv, ny = learner.nv, learner.output.ny
     if isinstance(u, NormOptimalCfg):
@@ -221,7 +228,12 @@ def build_update(u: UpdateCfg | NormOptimalCfg, path: str, learner: LearnerModel
                              weight(R, nv, f"{path}.R", definite=True),
                              weight(u.S, nv, f"{path}.S", definite=False), u.solver)
         if u.linearize == "prediction":
-            freeze(update, path)  # type: ignore[misc]
+            freeze(update, path, MODEL_UPDATES if u.model_updates is None  # type: ignore[misc]
+                   else u.model_updates)
+        elif u.model_updates is not None:
+            raise ConfigError(f"'{path}.model_updates': applies to 'linearize: prediction' "
+                              f"only (here linearize: {u.linearize}); remove it or set "
+                              "linearize: prediction")
         return update
     law = Law1(boundary) if u.law == 1 else Law2()
     if u.operator == "a":
@@ -287,7 +299,7 @@ def build_redundancy(r: RedundancyCfg, path: str, learner: LearnerModel) -> Upda
 
 
 def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray,
-                 freeze: Callable[[NormOptimal, str], None] | None = None) -> list[Phase]:
+                 freeze: Callable[[NormOptimal, str, int], None] | None = None) -> list[Phase]:
     lc = cfg.learning
     base = [build_update(u, f"learning.updates[{i}]", learner, lc.law1_boundary, q0, cfg,
                          freeze)
@@ -442,20 +454,27 @@ def build_experiment(cfg: Config, cache: LinearizationCache | None = None) -> Ex
 
 
 def _freezer(cfg: Config, learner: LearnerModel, runner: TrialRunner, u_ff0: np.ndarray,
-             cache: LinearizationCache | None) -> Callable[[NormOptimal, str], None]:
-    """freeze(update, path): linearize along the learner's predicted first trial (with
-    u_ff0, computed once for every update), or read it from `cache`."""
-    predict = functools.cache(lambda: predicted_trial(learner, runner, u_ff0,
-                                                      cfg.stop.state_limit))
+             cache: LinearizationCache | None) -> Callable[[NormOptimal, str, int], None]:
+    """freeze(update, path, model_updates): linearize along the learner's predicted trial
+    with u_ff0 after `model_updates` exact updates on its own model (the prediction of the
+    first trial, for 0, is computed once for every update), or read it from `cache`."""
+    first = functools.cache(lambda: predicted_trial(learner, runner, u_ff0,
+                                                    cfg.stop.state_limit))
 
-    def freeze(update: NormOptimal, path: str) -> None:
+    def predict(update: NormOptimal, n: int) -> Trial:
+        if n == 0:
+            return first()
+        exact = NormOptimal(learner, update.Q, update.R, update.S, update.solver)
+        return predicted_trial(learner, runner, u_ff0, cfg.stop.state_limit, exact, n)
+
+    def freeze(update: NormOptimal, path: str, model_updates: int = 0) -> None:
         key = None if cache is None else cache_key(cfg.resolved(), path, learner, u_ff0)
         stored = None if cache is None else cache.get(key)  # type: ignore[arg-type]
         if stored is not None:
             update.freeze(*stored)
             return
         try:
-            update.freeze(update.linearize(predict()))
+            update.freeze(update.linearize(predict(update, model_updates)))
         except LinearizationError as exc:  # trial 0 runs; the loop stops at the update
             log.warning("%s: %s", path, exc)
             update.cannot_freeze(str(exc))

@@ -11,7 +11,7 @@ import numpy as np
 import yaml
 
 from ilc_pin.config import parse_config
-from ilc_pin.experiment import build_experiment
+from ilc_pin.experiment import MODEL_UPDATES, build_experiment
 from ilc_pin.learning.linearization import Linearizer
 from ilc_pin.learning.norm_optimal import NormOptimal, predicted_trial
 from ilc_pin.linearization_cache import LinearizationCache
@@ -55,8 +55,11 @@ def test_the_first_step_writes_the_frozen_linearization_and_the_next_reads_it(tm
 def test_the_stored_linearization_is_the_one_computed_along_the_prediction(tmp_path):
     Session(config(), tmp_path / "s").step()
     ex = build_experiment(config(), LinearizationCache(tmp_path / "s"))
+    update = update_of(ex)  # the default: the model's trial after MODEL_UPDATES updates
+    exact = NormOptimal(ex.learner, update.Q, update.R, update.S)
     predicted = predicted_trial(ex.learner, ex.runner, ex.loop.initial_u_ff(),
-                                ex.config.stop.state_limit)
+                                ex.config.stop.state_limit, exact, MODEL_UPDATES)
+    assert predicted.index == MODEL_UPDATES
     lin = Linearizer(ex.learner)(predicted)
     for name in ("A", "B", "C"):
         np.testing.assert_array_equal(getattr(update_of(ex).frozen, name), getattr(lin, name))

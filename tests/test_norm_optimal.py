@@ -180,7 +180,9 @@ def test_unknown_norm_optimal_key_names_the_allowed_ones() -> None:
 
 
 def test_a_failed_linearization_stops_the_run_and_keeps_the_trials(tmp_path) -> None:
-    cfg = config(config_data(NOILC / "ex1b_noilc.yaml"), NOILC)
+    data = config_data(NOILC / "ex1b_noilc.yaml")  # the exact mode linearizes every trial
+    data["learning"]["updates"][0]["linearize"] = "last_trial"
+    cfg = config(data, NOILC)
     exp = build_experiment(cfg)
 
     class BrokenG(JointOutput):  # e.g. a task-space Jacobian at a singularity

@@ -73,7 +73,7 @@ def test_the_lifted_solver_also_freezes_its_linearization() -> None:
 
 def test_prediction_mode_linearizes_along_the_learner_s_model_of_the_first_trial() -> None:
     data = config_data(NOILC / "ex1b_noilc_mismatch.yaml")
-    data["learning"]["updates"][0]["linearize"] = "prediction"
+    data["learning"]["updates"][0] |= {"linearize": "prediction", "model_updates": 0}
     cfg = config(data, NOILC)
     exp = build_experiment(cfg)
     update = exp.loop.phases[0].updates[0]
@@ -149,3 +149,43 @@ def test_a_diverging_prediction_lets_trial_zero_run_and_the_run_end_cleanly(tmp_
     out = capsys.readouterr().out
     assert "diverged after 0 iterations" in out and "feedback is too stiff" in out
 
+
+
+def test_model_updates_linearize_along_the_model_s_trial_after_that_many_updates() -> None:
+    data = config_data(NOILC / "ex1b_noilc_mismatch.yaml")
+    data["learning"]["updates"][0] |= {"linearize": "prediction", "model_updates": 2}
+    cfg = config(data, NOILC)
+    exp = build_experiment(cfg)
+    update = exp.loop.phases[0].updates[0]
+    model = model_runner(exp.learner, exp.runner, cfg.stop.state_limit)
+    exact = NormOptimal(exp.learner, update.Q, update.R, update.S)
+    trial = model.run(0, exp.loop.initial_u_ff())
+    for i in (1, 2):
+        trial = model.run(i, trial.u_ff + exact.delta(trial))
+    assert trial.J < 1e-3 * model.run(0, exp.loop.initial_u_ff()).J  # it learned
+    lin = Linearizer(exp.learner)(trial)
+    for name in ("A", "B", "C"):
+        np.testing.assert_array_equal(getattr(update.frozen, name), getattr(lin, name))
+
+
+def test_model_updates_without_prediction_is_a_config_error_naming_the_field() -> None:
+    data = config_data(NOILC / "ex1b_noilc.yaml")
+    data["learning"]["updates"][0] |= {"model_updates": 2, "linearize": "last_trial"}
+    with pytest.raises(ConfigError, match=r"'learning.updates\[0\].model_updates': applies "
+                                          r"to 'linearize: prediction' only"):
+        build_experiment(config(data, NOILC))
+    data["learning"]["updates"][0] |= {"model_updates": -1, "linearize": "prediction"}
+    with pytest.raises(ConfigError, match=r"'learning.updates\[0\].model_updates'"):
+        config(data, NOILC)
+
+
+@pytest.mark.parametrize("space, robot", [("joint_circle", "kinova"), ("task_circle", "ur10")])
+def test_two_model_updates_make_prediction_as_fast_as_the_exact_mode_far_from_trial_0(
+        space: str, robot: str, tmp_path) -> None:
+    # far from trial 0 the first trial's linearization learns slowly (kinova: not within 30
+    # trials); two updates on the model first put the frozen model near where it converges
+    path = CONFIGS / "templates" / f"{space}.yaml"
+    exact, _ = trials_to(path, "last_trial", tmp_path, **{"robot.source": robot})
+    frozen, J = trials_to(path, "prediction", tmp_path, **{
+        "robot.source": robot, "learning.updates[0].model_updates": 2})
+    assert J[-1] < 1e-6 and frozen <= exact + 1
