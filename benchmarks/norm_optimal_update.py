@@ -25,7 +25,7 @@ import numpy as np
 import yaml
 
 from ilc_pin.config import parse_config
-from ilc_pin.experiment import build_experiment
+from ilc_pin.experiment import MODEL_UPDATES, build_experiment
 from ilc_pin.fast import linearize as fast_linearize
 from ilc_pin.learning import linearization
 from ilc_pin.learning.norm_optimal import (NormOptimal, predicted_trial, riccati_apply,
@@ -51,6 +51,7 @@ def main() -> None:
     args = parser.parse_args()
     data = yaml.safe_load(CONFIG.read_text())
     data.pop("conditions")
+    data["learning"]["updates"][0]["linearize"] = "last_trial"  # both modes are timed below
     exp = build_experiment(parse_config(data, CONFIG.parent, CONFIG.name))
     update = exp.loop.phases[0].updates[0]
     assert isinstance(update, NormOptimal)
@@ -73,7 +74,9 @@ def main() -> None:
     times: dict[str, list[float]] = {k: [] for k in (
         "trial", "fast: linearization", "fast: riccati", "python: linearization",
         "python: riccati", "prediction: apply", "prediction: apply (numpy)",
-        "prediction: model trial", "prediction: linearization", "prediction: gains")}
+        "prediction: model trial", "prediction: linearization", "prediction: gains",
+        f"prediction: {MODEL_UPDATES} model updates")}
+    exact = NormOptimal(update.learner, Q, R, S)  # what learns on the model before it
     for i in range(args.repeats):
         times["trial"].append(seconds(lambda: exp.runner.run(i, trial.u_ff)))
         if fast:
@@ -92,6 +95,9 @@ def main() -> None:
             (lin_fast if fast else lin_py)(box[0]))))
         times["prediction: gains"].append(seconds(lambda: riccati_gains(box[1], Q, R, S,
                                                                         use_fast=fast)))
+        times[f"prediction: {MODEL_UPDATES} model updates"].append(seconds(
+            lambda: predicted_trial(update.learner, exp.runner, np.zeros((N, nv)), state_limit,
+                                    exact, MODEL_UPDATES)))
     med = {k: statistics.median(v) * 1e3 for k, v in times.items() if v}
     print(f"Panda, N = {N}, nx = {2 * nv}; load average {os.getloadavg()[0]:.2f}; medians of "
           f"{args.repeats}, interleaved; compiled Jacobians on {args.threads} thread(s)")
@@ -113,9 +119,12 @@ def main() -> None:
         row("prediction, per update (compiled)", med["prediction: apply"], "   (target <= 1)")
     row("prediction, per update (numpy)", med["prediction: apply (numpy)"])
     once = sum(med[f"prediction: {k}"] for k in ("model trial", "linearization", "gains"))
-    row("prediction, once when built", once)
+    row("prediction, once when built", once, "   (model_updates: 0)")
     for k in ("model trial", "linearization", "gains"):
         row(f"  {k}", med[f"prediction: {k}"])
+    more = med[f"prediction: {MODEL_UPDATES} model updates"] - med["prediction: model trial"]
+    row(f"  + {MODEL_UPDATES} updates on the model", more,
+        f"   (the default, model_updates: {MODEL_UPDATES}: {once + more:.1f} ms in all)")
 
 if __name__ == "__main__":
     main()

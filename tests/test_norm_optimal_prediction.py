@@ -189,3 +189,17 @@ def test_two_model_updates_make_prediction_as_fast_as_the_exact_mode_far_from_tr
     frozen, J = trials_to(path, "prediction", tmp_path, **{
         "robot.source": robot, "learning.updates[0].model_updates": 2})
     assert J[-1] < 1e-6 and frozen <= exact + 1
+
+
+def test_model_updates_that_make_the_model_worse_are_not_kept() -> None:
+    # a weight of 1e308 makes the first update on the model blow up: the update is then
+    # frozen along the first predicted trial, as with model_updates: 0
+    data = config_data(NOILC / "ex1b_noilc.yaml")
+    data["learning"]["updates"][0] |= {"Q": [1.0e308, 1.0, 1.0, 1.0], "R": 1.0,
+                                       "linearize": "prediction", "model_updates": 2}
+    cfg = config(data, NOILC)
+    exp = build_experiment(cfg)
+    update = exp.loop.phases[0].updates[0]
+    first = model_runner(exp.learner, exp.runner, cfg.stop.state_limit).run(
+        0, exp.loop.initial_u_ff())
+    np.testing.assert_array_equal(update.frozen.A, Linearizer(exp.learner)(first).A)

@@ -256,20 +256,25 @@ def predicted_trial(learner: LearnerModel, runner: TrialRunner, u_ff: np.ndarray
                     updates: int = 0) -> Trial:
     """The learner's model's trial with feedforward u_ff, shape (N, nv), on `runner`'s grid,
     reference and start state (`prediction.model_runner`); with `learn` and updates > 0,
-    the model's trial after that many updates by `learn` (an exact `NormOptimal`, which
-    linearizes along each model trial) learned on the model itself, from u_ff. Raises
-    LinearizationError if the model diverges (nothing to linearize along)."""
+    the model's trial after up to that many updates by `learn` (an exact `NormOptimal`,
+    which linearizes along each model trial) learned on the model itself from u_ff. An
+    update that does not lower the model's J (or fails) ends that learning: the last trial
+    that improved is returned, so updates never give a worse trial than the first. Raises
+    LinearizationError if the model diverges with u_ff (nothing to linearize along)."""
     model = model_runner(learner, runner, state_limit)
     trial = model.run(0, u_ff)
-    for i in range(updates if learn is not None else 0):
-        if trial.diverged:
-            break
-        trial = model.run(i + 1, trial.u_ff + learn.delta(trial))  # type: ignore[union-attr]
     if trial.diverged:
         raise LinearizationError(
-            f"the learner's model diverges with the initial feedforward"
-            f"{f' after {trial.index} updates on the model' if trial.index else ''}, so "
-            "there is no predicted trial to linearize along; use `linearize: last_trial`, "
-            "or make the learner's closed loop stable (feedback gains, "
-            "learning.initial_u_ff)")
+            "the learner's model diverges with the initial feedforward, so there is no "
+            "predicted trial to linearize along; use `linearize: last_trial`, or make the "
+            "learner's closed loop stable (feedback gains, learning.initial_u_ff)")
+    for i in range(updates if learn is not None else 0):
+        try:
+            with np.errstate(all="ignore"):
+                new = model.run(i + 1, trial.u_ff + learn.delta(trial))  # type: ignore[union-attr]
+        except (LinearizationError, np.linalg.LinAlgError):
+            break
+        if new.diverged or not new.J < trial.J:
+            break
+        trial = new
     return trial
