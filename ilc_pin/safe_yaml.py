@@ -100,7 +100,9 @@ DUMPER: type = yaml.CSafeDumper if yaml.__with_libyaml__ else yaml.SafeDumper
 
 
 def dump_yaml(data: Any) -> str:
-    """Plain data as block YAML, keys in their order (what yaml.safe_dump writes)."""
+    """Plain data as block YAML, keys in their order, which yaml.safe_load reads back
+    equal (libyaml's emitter, where PyYAML has it, may style a value differently from
+    the pure-Python one, e.g. an empty key)."""
     return yaml.dump(data, Dumper=DUMPER, sort_keys=False)
 
 

@@ -10,9 +10,11 @@ from pathlib import Path
 
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from conftest import PAPER, ROOT
-from ilc_pin import safe_yaml
+from ilc_pin import results, safe_yaml
 from ilc_pin.safe_yaml import (MAX_DEPTH, CStrictLoader, StrictLoader, YamlError, dump_yaml,
                                read_yaml, read_yaml_file)
 
@@ -103,10 +105,28 @@ def test_a_file_that_is_not_utf8_or_holds_nul_is_refused(tmp_path: Path) -> None
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
-def test_dump_yaml_writes_what_safe_dump_writes_and_reads_back(path: Path) -> None:
+def test_dump_yaml_of_a_shipped_config_reads_back_equal(path: Path) -> None:
     data = read_yaml_file(path)
-    assert dump_yaml(data) == yaml.safe_dump(data, sort_keys=False)
     assert read_yaml(dump_yaml(data)) == data
+
+
+PLAIN = st.recursive(
+    st.one_of(st.none(), st.booleans(), st.integers(-2**63 + 1, 2**63 - 1),
+              st.floats(allow_nan=False, allow_infinity=False), st.text(max_size=90)),
+    lambda inner: st.one_of(st.lists(inner, max_size=4),
+                            st.dictionaries(st.text(max_size=8), inner, max_size=4)),
+    max_leaves=16)
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(data=st.dictionaries(st.text(max_size=8), PLAIN, max_size=5))
+def test_config_yaml_written_by_either_emitter_reads_back_equal_with_either_loader(data
+                                                                                   ) -> None:
+    """A result folder's config.yaml: written now (dump_yaml) or before (yaml.safe_dump),
+    read by results.read_config's loader or the pure-Python one."""
+    for text in (dump_yaml(data), yaml.safe_dump(data, sort_keys=False)):
+        assert yaml.load(text, Loader=results.SAFE_LOADER) == data
+        assert yaml.load(text, Loader=yaml.SafeLoader) == data
 
 
 WITHOUT_LIBYAML = """
