@@ -156,3 +156,38 @@ def test_without_libyaml_the_pure_python_loader_and_dumper_are_used() -> None:
                            str(PAPER / "ex1b_law2b.yaml")], capture_output=True, text=True,
                           env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
+
+
+EDITS = st.lists(st.tuples(st.sampled_from(["insert", "delete", "duplicate", "indent"]),
+                           st.floats(0, 1), st.sampled_from(
+                               ["", ":", "- ", "[", "]", "{", "}", "&a ", "*a", "!!int ", "'",
+                                '"', "\t", "? ", "\n", "---\n", "<<: *a\n", "1e-3", "|\n",
+                                "#", "~", "!!str "])), min_size=1, max_size=4)
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(source=st.sampled_from(SHIPPED), edits=EDITS)
+def test_where_both_loaders_read_a_mutated_config_they_read_the_same_data(source, edits
+                                                                          ) -> None:
+    """libyaml accepts a few texts the pure-Python scanner refuses (a tab inside a plain
+    scalar: the config's own validation then names the key); never other data."""
+    lines = source.read_text().splitlines(keepends=True)
+    for kind, where, piece in edits:
+        i = min(int(where * len(lines)), len(lines) - 1)
+        if kind == "insert":
+            col = int(where * 1000) % (len(lines[i]) + 1)
+            lines[i] = lines[i][:col] + piece + lines[i][col:]
+        elif kind == "delete" and len(lines) > 1:
+            del lines[i]
+        elif kind == "duplicate":
+            lines.insert(i, lines[i])
+        else:
+            lines[i] = "  " + lines[i]
+    read = []
+    for loader in LOADERS:
+        try:
+            read.append(read_yaml("".join(lines), loader))
+        except YamlError:
+            read.append(YamlError)
+    if YamlError not in read:
+        assert read[0] == read[-1]
