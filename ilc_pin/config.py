@@ -8,7 +8,6 @@ with the same kind of message.
 
 from __future__ import annotations
 
-import difflib
 import re
 import types
 import typing
@@ -759,6 +758,8 @@ def _describe(err: dict[str, Any]) -> str:
     if err["type"] == "extra_forbidden":
         path, keys = _fields_at(loc[:-1])
         key = str(loc[-1])
+        import difflib  # error messages only
+
         close = difflib.get_close_matches(key, keys, n=1)
         hint = f"; did you mean '{close[0]}'?" if close else ""
         where = f" in '{path}'" if loc[:-1] else ""
@@ -785,6 +786,8 @@ def _describe_tag(err: dict[str, Any], path: str) -> str:
         return f"missing required key '{field}'; choose one of: {listed}"
     tag = err.get("ctx", {}).get("tag")
     by_text = {str(c): c for c in choices}
+    import difflib
+
     close = difflib.get_close_matches(str(tag), list(by_text), n=1)
     hint = f"; did you mean {by_text[close[0]]!r}?" if close else ""
     return f"'{field}': unknown choice {_cut(tag, 40)}{hint} Choices: {listed}"

@@ -13,10 +13,8 @@ missing, damaged or inconsistent file is recomputed (logged), never an error.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import logging
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -66,6 +64,8 @@ class LinearizationCache:
         self.pending: dict[str, bytes] = {}
 
     def get(self, key: str) -> tuple[Linearization, RiccatiGains | None] | None:
+        import zipfile  # here: a run without a session never needs it (start-up time)
+
         path = self.dir / file_name(key)
         if not path.is_file():
             return None
@@ -82,6 +82,8 @@ class LinearizationCache:
         arrays: dict[str, Any] = {"key": np.str_(key), "A": lin.A, "B": lin.B, "C": lin.C}
         if gains is not None:
             arrays |= {"K": gains.K, "L": gains.L}
+        import io
+
         buf = io.BytesIO()
         np.savez(buf, **arrays)
         self.pending[file_name(key)] = buf.getvalue()

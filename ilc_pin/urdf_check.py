@@ -28,13 +28,16 @@ import contextlib
 import math
 import os
 import tempfile
-import xml.etree.ElementTree as ET
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import RobotError
+
+if TYPE_CHECKING:  # the parser loads only when a URDF is checked (start-up time)
+    import xml.etree.ElementTree as ET
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
 MAX_PROBLEMS = 5
@@ -61,6 +64,8 @@ def check_urdf_text(raw: bytes, name: str) -> ET.Element:
                          "Pinocchio's URDF parser does not expand them (a value like &m; "
                          "silently reads as 0): write the values out and remove the "
                          "declarations")
+    import xml.etree.ElementTree as ET
+
     try:
         root = ET.fromstring(raw)
     except ET.ParseError as exc:

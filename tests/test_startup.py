@@ -175,7 +175,9 @@ def test_the_program_freezes_what_is_left_before_the_interpreter_exits() -> None
     assert "entry()" in (ROOT / "ilc_pin" / "__main__.py").read_text()
     probe = ("import gc, sys\nfrom ilc_pin.cli import entry\n"
              "sys.argv = ['ilc-pin', '--debug']\ncode = entry()\n"
-             "print(code, gc.get_freeze_count() > 0)")
+             "print(code, gc.get_freeze_count() > 0, gc.get_threshold()[0])")
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          check=True, cwd=ROOT)
-    assert out.stdout.split()[-2:] == ["2", "True"]  # no command: help and exit code 2
+    code, frozen, threshold = out.stdout.split()[-3:]
+    assert code == "2" and frozen == "True"  # no command: the help and exit code 2
+    assert int(threshold) > 700  # fewer collections than Python's default

@@ -72,15 +72,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
 
 
+#: The cyclic collector's first threshold while the program runs (Python's default: 700).
+#: Start-up allocates some 10^5 long-lived objects (numpy, Pinocchio, the modules): with
+#: the default, `ilc-pin run configs/paper/ex1b_law2b.yaml` makes 68 young and 6
+#: middle-generation collections, ~15 ms for nothing; cyclic garbage still goes within
+#: 10^5 allocations.
+GC_THRESHOLD = 100_000
+
+
 def entry() -> int:
-    """The `ilc-pin` program (console script and `python -m ilc_pin`): `main`, then the
-    objects still alive are frozen (`gc.freeze`), so the interpreter's collections at exit
-    do not traverse numpy's, Pinocchio's and our modules' objects again: about 25 ms of a
-    short command's wall time. Nothing is skipped: every file is closed and every exit
-    handler runs as usual."""
-    code = main()
+    """The `ilc-pin` program (console script and `python -m ilc_pin`): `main`, with fewer
+    cyclic collections (GC_THRESHOLD), then the objects still alive are frozen
+    (`gc.freeze`), so the interpreter's collections at exit do not traverse numpy's,
+    Pinocchio's and our modules' objects again: about 25 ms of a short command's wall
+    time. Nothing is skipped: every file is closed and every exit handler runs as usual."""
     import gc
 
+    gc.set_threshold(GC_THRESHOLD, *gc.get_threshold()[1:])
+    code = main()
     gc.freeze()
     return code
 
