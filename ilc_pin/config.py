@@ -8,7 +8,6 @@ with the same kind of message.
 
 from __future__ import annotations
 
-import difflib
 import re
 import types
 import typing
@@ -439,13 +438,16 @@ class NormOptimalCfg(Strict):
     Q: (2m x 2m) >= 0, R: (nv x nv) > 0, S: (nv x nv) >= 0 (each a number, a diagonal or a
     matrix); Q, R default to `auto` (gains.py: Q = diag(I, I / w^2) in the output's units,
     R = 0.1 G0^T Q_p G0 from the static gain G0 of the closed loop at q0);
-    solver: riccati (O(N), default) or lifted (dense, O(N^3))."""
+    solver: riccati (O(N), default) or lifted (dense, O(N^3)); linearize: last_trial
+    (exact, re-linearized along every trial) or prediction (once, along the learner's
+    model's prediction of the first trial: each update is only the affine Riccati sweep)."""
 
     law: Literal["norm_optimal"]
     Q: Union[Literal["auto"], Gain] = "auto"
     R: Union[Literal["auto"], Gain] = "auto"
     S: Gain = 0.0
     solver: Literal["riccati", "lifted"] = "riccati"
+    linearize: Literal["last_trial", "prediction"] = "last_trial"
 
 
 UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg], Field(discriminator="law")]
@@ -756,6 +758,8 @@ def _describe(err: dict[str, Any]) -> str:
     if err["type"] == "extra_forbidden":
         path, keys = _fields_at(loc[:-1])
         key = str(loc[-1])
+        import difflib  # error messages only
+
         close = difflib.get_close_matches(key, keys, n=1)
         hint = f"; did you mean '{close[0]}'?" if close else ""
         where = f" in '{path}'" if loc[:-1] else ""
@@ -782,6 +786,8 @@ def _describe_tag(err: dict[str, Any], path: str) -> str:
         return f"missing required key '{field}'; choose one of: {listed}"
     tag = err.get("ctx", {}).get("tag")
     by_text = {str(c): c for c in choices}
+    import difflib
+
     close = difflib.get_close_matches(str(tag), list(by_text), n=1)
     hint = f"; did you mean {by_text[close[0]]!r}?" if close else ""
     return f"'{field}': unknown choice {_cut(tag, 40)}{hint} Choices: {listed}"

@@ -4,7 +4,9 @@ learning loop, built once. Shape checks that need the robot happen here, naming 
 
 from __future__ import annotations
 
+import functools
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,14 +19,15 @@ from .channel import (Channel, check_channel, gravity_removed, learner_servo, pl
 from .conditions import build_conditions
 from .config import (Config, Gain, NormOptimalCfg, RedundancyCfg, RobotCfg,
                      SecondOrderServoCfg, UpdateCfg)
-from .errors import ConfigError, RobotError
+from .errors import ConfigError, LinearizationError, RobotError
 from .feedback import PD, Feedback, NoFeedback, TaskPD, VelocityDamping
 from .learning import (ConstantGain, LawUpdate, LearnerModel, Pseudoinverse,
                        SteepestDescent)
 from .learning.base import Update
 from .learning.laws import Law1, Law2
-from .learning.norm_optimal import NormOptimal
+from .learning.norm_optimal import NormOptimal, predicted_trial
 from .learning.qfilter import QFilter
+from .linearization_cache import LinearizationCache, cache_key
 from .loop import LearningLoop, Phase, StopRule
 from .outputs import AngleOutput, JointOutput, OutputMap
 from .placement import Placement
@@ -201,17 +204,25 @@ def _auto_weights(cfg: Config, learner: LearnerModel, q0: np.ndarray,
 
 
 def build_update(u: UpdateCfg | NormOptimalCfg, path: str, learner: LearnerModel,
-                 boundary: str, q0: np.ndarray, cfg: Config | None = None) -> Update:
+                 boundary: str, q0: np.ndarray, cfg: Config | None = None,
+                 freeze: Callable[[NormOptimal, str], None] | None = None) -> Update:
+    """freeze(update, path): linearizes a `linearize: prediction` update once."""
     nv, ny = learner.nv, learner.output.ny
     if isinstance(u, NormOptimalCfg):
+        if u.linearize == "prediction" and freeze is None:
+            raise ConfigError(f"'{path}.linearize': prediction needs the experiment's trial "
+                              "runner; build the update with build_experiment")
         Q_auto, R_auto = (None, None) if cfg is None else _auto_weights(cfg, learner, q0, u)
         Q = Q_auto if Q_auto is not None else u.Q
         R = R_auto if R_auto is not None else u.R
         if isinstance(Q, str) or isinstance(R, str):
             raise ConfigError(f"'{path}': auto weights need the experiment's config")
-        return NormOptimal(learner, weight(Q, ny, f"{path}.Q", definite=False),
-                           weight(R, nv, f"{path}.R", definite=True),
-                           weight(u.S, nv, f"{path}.S", definite=False), u.solver)
+        update = NormOptimal(learner, weight(Q, ny, f"{path}.Q", definite=False),
+                             weight(R, nv, f"{path}.R", definite=True),
+                             weight(u.S, nv, f"{path}.S", definite=False), u.solver)
+        if u.linearize == "prediction":
+            freeze(update, path)  # type: ignore[misc]
+        return update
     law = Law1(boundary) if u.law == 1 else Law2()
     if u.operator == "a":
         op: Any = Pseudoinverse(learner, u.constant_inertia, u.damping)
@@ -275,9 +286,11 @@ def build_redundancy(r: RedundancyCfg, path: str, learner: LearnerModel) -> Upda
     return GradientProjection(learner, build_criterion(r.criteria, output), r.alpha)
 
 
-def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray) -> list[Phase]:
+def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray,
+                 freeze: Callable[[NormOptimal, str], None] | None = None) -> list[Phase]:
     lc = cfg.learning
-    base = [build_update(u, f"learning.updates[{i}]", learner, lc.law1_boundary, q0, cfg)
+    base = [build_update(u, f"learning.updates[{i}]", learner, lc.law1_boundary, q0, cfg,
+                         freeze)
             for i, u in enumerate(lc.updates)]
     if lc.redundancy is not None:
         base.append(build_redundancy(lc.redundancy, "learning.redundancy", learner))
@@ -287,7 +300,7 @@ def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray) -> list[Pha
     for j, p in enumerate(lc.phases):
         ups = base if p.updates is None else [
             build_update(u, f"learning.phases[{j}].updates[{i}]", learner, lc.law1_boundary,
-                         q0, cfg)
+                         q0, cfg, freeze)
             for i, u in enumerate(p.updates)]
         if p.redundancy is not None:
             ups = list(ups) + [build_redundancy(p.redundancy, f"learning.phases[{j}].redundancy",
@@ -365,8 +378,10 @@ def initial_u_ff(cfg: Config, N: int, nv: int) -> np.ndarray | None:
     return read_numeric_npy(Path(cfg.learning.initial_u_ff), (N, nv), "learning.initial_u_ff")
 
 
-def build_experiment(cfg: Config) -> Experiment:
-    """Build every part of the experiment; raises ConfigError/RobotError on bad input."""
+def build_experiment(cfg: Config, cache: LinearizationCache | None = None) -> Experiment:
+    """Build every part of the experiment; raises ConfigError/RobotError on bad input.
+    cache: where `linearize: prediction` updates read their frozen linearization (and
+    leave the ones they computed to be written; `linearization_cache.py`)."""
     robot = build_robot(cfg.robot)
     nv = robot.nv
     placed = place(cfg, robot)
@@ -413,14 +428,41 @@ def build_experiment(cfg: Config) -> Experiment:
 
         runner = build_mujoco_runner(cfg, runner)  # type: ignore[assignment]
     s = cfg.stop
-    loop = LearningLoop(runner, build_phases(cfg, learner, q0),
+    u_ff0 = initial_u_ff(cfg, cfg.time.N, nv)
+    freeze = _freezer(cfg, learner, runner, np.zeros((cfg.time.N, nv)) if u_ff0 is None
+                      else u_ff0, cache)
+    loop = LearningLoop(runner, build_phases(cfg, learner, q0, freeze),
                         StopRule(s.tolerance, s.max_iterations, s.patience, s.min_improvement,
                                  s.J_factor),
-                        initial_u_ff(cfg, cfg.time.N, nv),
+                        u_ff0,
                         getattr(output, "summary_extras", None), build_q_filter(cfg),
                         trial_values=getattr(output, "trial_values", None))
     return Experiment(cfg, robot, plant, output, reference, feedback, runner, loop, learner,
                       Channel.from_config(cfg.channel))
+
+
+def _freezer(cfg: Config, learner: LearnerModel, runner: TrialRunner, u_ff0: np.ndarray,
+             cache: LinearizationCache | None) -> Callable[[NormOptimal, str], None]:
+    """freeze(update, path): linearize along the learner's predicted first trial (with
+    u_ff0, computed once for every update), or read it from `cache`."""
+    predict = functools.cache(lambda: predicted_trial(learner, runner, u_ff0,
+                                                      cfg.stop.state_limit))
+
+    def freeze(update: NormOptimal, path: str) -> None:
+        key = None if cache is None else cache_key(cfg.resolved(), path, learner, u_ff0)
+        stored = None if cache is None else cache.get(key)  # type: ignore[arg-type]
+        if stored is not None:
+            update.freeze(*stored)
+            return
+        try:
+            update.freeze(update.linearize(predict()))
+        except LinearizationError as exc:  # trial 0 runs; the loop stops at the update
+            log.warning("%s: %s", path, exc)
+            update.cannot_freeze(str(exc))
+            return
+        if cache is not None:
+            cache.put(key, update.frozen, update.gains)  # type: ignore[arg-type]
+    return freeze
 
 
 def place(cfg: Config, robot: Robot) -> Placement | None:
