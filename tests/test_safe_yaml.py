@@ -10,9 +10,11 @@ from pathlib import Path
 
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from conftest import PAPER, ROOT
-from ilc_pin import safe_yaml
+from ilc_pin import results, safe_yaml
 from ilc_pin.safe_yaml import (MAX_DEPTH, CStrictLoader, StrictLoader, YamlError, dump_yaml,
                                read_yaml, read_yaml_file)
 
@@ -103,10 +105,28 @@ def test_a_file_that_is_not_utf8_or_holds_nul_is_refused(tmp_path: Path) -> None
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
-def test_dump_yaml_writes_what_safe_dump_writes_and_reads_back(path: Path) -> None:
+def test_dump_yaml_of_a_shipped_config_reads_back_equal(path: Path) -> None:
     data = read_yaml_file(path)
-    assert dump_yaml(data) == yaml.safe_dump(data, sort_keys=False)
     assert read_yaml(dump_yaml(data)) == data
+
+
+PLAIN = st.recursive(
+    st.one_of(st.none(), st.booleans(), st.integers(-2**63 + 1, 2**63 - 1),
+              st.floats(allow_nan=False, allow_infinity=False), st.text(max_size=90)),
+    lambda inner: st.one_of(st.lists(inner, max_size=4),
+                            st.dictionaries(st.text(max_size=8), inner, max_size=4)),
+    max_leaves=16)
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(data=st.dictionaries(st.text(max_size=8), PLAIN, max_size=5))
+def test_config_yaml_written_by_either_emitter_reads_back_equal_with_either_loader(data
+                                                                                   ) -> None:
+    """A result folder's config.yaml: written now (dump_yaml) or before (yaml.safe_dump),
+    read by results.read_config's loader or the pure-Python one."""
+    for text in (dump_yaml(data), yaml.safe_dump(data, sort_keys=False)):
+        assert yaml.load(text, Loader=results.SAFE_LOADER) == data
+        assert yaml.load(text, Loader=yaml.SafeLoader) == data
 
 
 WITHOUT_LIBYAML = """
@@ -136,3 +156,38 @@ def test_without_libyaml_the_pure_python_loader_and_dumper_are_used() -> None:
                            str(PAPER / "ex1b_law2b.yaml")], capture_output=True, text=True,
                           env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
+
+
+EDITS = st.lists(st.tuples(st.sampled_from(["insert", "delete", "duplicate", "indent"]),
+                           st.floats(0, 1), st.sampled_from(
+                               ["", ":", "- ", "[", "]", "{", "}", "&a ", "*a", "!!int ", "'",
+                                '"', "\t", "? ", "\n", "---\n", "<<: *a\n", "1e-3", "|\n",
+                                "#", "~", "!!str "])), min_size=1, max_size=4)
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(source=st.sampled_from(SHIPPED), edits=EDITS)
+def test_where_both_loaders_read_a_mutated_config_they_read_the_same_data(source, edits
+                                                                          ) -> None:
+    """libyaml accepts a few texts the pure-Python scanner refuses (a tab inside a plain
+    scalar: the config's own validation then names the key); never other data."""
+    lines = source.read_text().splitlines(keepends=True)
+    for kind, where, piece in edits:
+        i = min(int(where * len(lines)), len(lines) - 1)
+        if kind == "insert":
+            col = int(where * 1000) % (len(lines[i]) + 1)
+            lines[i] = lines[i][:col] + piece + lines[i][col:]
+        elif kind == "delete" and len(lines) > 1:
+            del lines[i]
+        elif kind == "duplicate":
+            lines.insert(i, lines[i])
+        else:
+            lines[i] = "  " + lines[i]
+    read = []
+    for loader in LOADERS:
+        try:
+            read.append(read_yaml("".join(lines), loader))
+        except YamlError:
+            read.append(YamlError)
+    if YamlError not in read:
+        assert read[0] == read[-1]
