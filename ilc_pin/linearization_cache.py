@@ -45,7 +45,8 @@ def cache_key(resolved_config: dict[str, Any], path: str, learner: LearnerModel,
     h.update(np.ascontiguousarray(u_ff0, float).tobytes())
     h.update(f"{__version__} {pin.__version__} {np.__version__}".encode())
     for rel in _SOURCES:
-        h.update((_ROOT / rel).read_bytes())
+        source = _ROOT / rel
+        h.update(source.read_bytes() if source.is_file() else f"no {rel}".encode())
     return h.hexdigest()
 
 
