@@ -31,12 +31,10 @@ import logging
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.signal import butter, correlate, savgol_filter, sosfiltfilt
-
 from .config import MeasurementCfg
 from .errors import MeasuredDataError
 from .measured import MeasuredLog
+from .signals import CubicSpline, correlate_valid, savgol_derivative
 
 log = logging.getLogger(__name__)
 
@@ -222,22 +220,23 @@ class _Uniform:
                     f"{log_.source}: measurement.lowpass_hz = {cfg.lowpass_hz} Hz is not below "
                     f"the log's Nyquist frequency {0.5 * rate:.4g} Hz; choose a lower cut-off")
             cutoffs.append((cfg.lowpass_hz, cfg.lowpass_order))
-        self.sos = [butter(order, fc, fs=rate, output="sos") for fc, order in cutoffs]
+        self.sos = _butterworths(cutoffs, rate)
         self.min_samples = max([3 * (2 * len(s) + 1) + 1 for s in self.sos] + [4])
         if len(self.t) < self.min_samples:
             raise MeasuredDataError(f"{log_.source}: only {len(log_.t)} samples; the log needs "
                                     f"at least {self.min_samples} to be resampled")
         qg = self._filtered(log_.t, log_.q)
-        self.q = CubicSpline(self.t, qg, axis=0)
+        self.q = CubicSpline(self.t, qg)
         self.v, self.velocity = self._velocity(log_, cfg, qg)
-        self.u = None if log_.u is None else CubicSpline(self.t, self._filtered(log_.t, log_.u),
-                                                         axis=0)
+        self.u = None if log_.u is None else CubicSpline(self.t, self._filtered(log_.t, log_.u))
         self.qg = qg
 
     def _filtered(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
-        xg = CubicSpline(t, x, axis=0)(self.t)
-        for sos in self.sos:
-            xg = sosfiltfilt(sos, xg, axis=0)
+        xg = CubicSpline(t, x)(self.t)
+        if self.sos:
+            from scipy.signal import sosfiltfilt  # only here: scipy.signal takes ~0.4 s to import
+            for sos in self.sos:
+                xg = sosfiltfilt(sos, xg, axis=0)
         return xg
 
     def _velocity(self, log_: MeasuredLog, cfg: MeasurementCfg, qg: np.ndarray
@@ -246,15 +245,15 @@ class _Uniform:
             raise MeasuredDataError(f"{log_.source}: measurement.velocity is 'measured' but the "
                                     "log has no velocities; set it to 'estimate' or 'auto'")
         if log_.v is not None and cfg.velocity != "estimate":
-            return CubicSpline(self.t, self._filtered(log_.t, log_.v), axis=0), "measured"
+            return CubicSpline(self.t, self._filtered(log_.t, log_.v)), "measured"
         d = cfg.differentiator
         n = max(int(round(d.window / self.h)) // 2 * 2 + 1, d.order + 1 + d.order % 2)
         if n > len(qg):
             raise MeasuredDataError(f"{log_.source}: the differentiator window ({n} samples) is "
                                     f"longer than the log ({len(qg)} samples); shorten "
                                     "measurement.differentiator.window")
-        vg = savgol_filter(qg, n, d.order, deriv=1, delta=self.h, axis=0, mode="interp")
-        return CubicSpline(self.t, vg, axis=0), (
+        vg = savgol_derivative(qg, n, d.order, self.h)
+        return CubicSpline(self.t, vg), (
             f"estimated (Savitzky-Golay, {n} samples = {n * self.h:.4g} s, order {d.order})")
 
     def best_start(self, ref: np.ndarray, dT: float, lo: float, hi: float) -> float:
@@ -267,7 +266,7 @@ class _Uniform:
         r = ref - ref[0]
         sq = np.concatenate([[0.0], np.cumsum(np.sum(x * x, axis=1))])
         cost = sq[N1:N1 + J + 1] - sq[:J + 1] + np.sum(r * r)
-        cost -= 2.0 * sum(correlate(x[:, i], r[:, i], mode="valid") for i in range(r.shape[1]))
+        cost -= 2.0 * correlate_valid(x, r).sum(axis=1)
         j = int(np.argmin(cost))
         frac = 0.0
         if 0 < j < J:
@@ -275,3 +274,13 @@ class _Uniform:
             den = c0 - 2.0 * c1 + c2
             frac = 0.5 * (c0 - c2) / den if den > 0 else 0.0
         return float(lo + (j + frac) * dT)
+
+
+def _butterworths(cutoffs: list[tuple[float, int]], rate: float) -> list[np.ndarray]:
+    """Second-order sections of the Butterworth low-passes (cut-off [Hz], order) at rate [Hz].
+    scipy.signal is imported only when a filter is asked for (decimation or lowpass_hz)."""
+    if not cutoffs:
+        return []
+    from scipy.signal import butter
+
+    return [butter(order, fc, fs=rate, output="sos") for fc, order in cutoffs]

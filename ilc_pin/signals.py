@@ -1,0 +1,182 @@
+"""The few signal-processing tools a measured trial needs, in numpy alone.
+
+They are the textbook definitions scipy implements (tests compare against scipy itself):
+importing scipy.interpolate and scipy.signal costs about 0.6 s, which a robot user would
+wait before every update between two trials. Arrays are time-major: axis 0 is time, any
+further axes are channels, all filtered or interpolated at once.
+
+- `CubicSpline`: the not-a-knot cubic spline through (t_k, y_k), read at any times.
+- `savgol_derivative`: the Savitzky-Golay first derivative, polynomial fits at the edges.
+- `correlate_valid`: the cross-correlation of a long signal with a short one, valid part.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: Above this many multiply-adds a correlation is computed by FFT instead of directly.
+DIRECT_CORRELATION_MAX = 2_000_000
+
+
+class CubicSpline:
+    """The not-a-knot cubic spline through (t_k, y_k), k = 0 .. n-1 (scipy's CubicSpline
+    with its defaults): twice continuously differentiable, with a continuous third
+    derivative at t_1 and t_{n-2}; a parabola through 3 points, a line through 2.
+    Extrapolated by the end pieces.
+
+    t: (n,) strictly increasing knots [s]; y: (n, ...) values.
+    """
+
+    def __init__(self, t: np.ndarray, y: np.ndarray) -> None:
+        t = np.asarray(t, dtype=float)
+        y = np.asarray(y, dtype=float)
+        if t.ndim != 1 or len(t) < 2 or y.shape[:1] != t.shape:
+            raise ValueError(f"need n >= 2 knots t (n,) and values y (n, ...), got "
+                             f"{t.shape} and {y.shape}")
+        if not np.isfinite(y).all():
+            raise ValueError("the values y must be finite")
+        dx = np.diff(t)
+        if not np.all(dx > 0):
+            raise ValueError("the knots t must be strictly increasing")
+        dxr = dx.reshape((-1,) + (1,) * (y.ndim - 1))
+        slope = np.diff(y, axis=0) / dxr
+        s = _slopes(t, dx, dxr, slope)
+        c3 = (s[:-1] + s[1:] - 2 * slope) / dxr
+        self.t = t
+        self.c = np.stack([c3 / dxr, (slope - s[:-1]) / dxr - c3, s[:-1], y[:-1]])
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """The spline at times x (m,) [s]: shape (m, ...); NaN where x is NaN."""
+        x = np.asarray(x, dtype=float)
+        i = np.clip(np.searchsorted(self.t, x, side="right") - 1, 0, len(self.t) - 2)
+        d = (x - self.t[i]).reshape(x.shape + (1,) * (self.c.ndim - 2))
+        c = self.c[:, i]
+        z = d  # the powers summed as scipy's PPoly sums them, for the same rounding
+        out = c[3] + c[2] * z
+        z = z * d
+        out = out + c[1] * z
+        return out + c[0] * (z * d)
+
+
+def _slopes(t: np.ndarray, dx: np.ndarray, dxr: np.ndarray, slope: np.ndarray) -> np.ndarray:
+    """The spline's first derivative at the knots, (n, ...): the not-a-knot system."""
+    n = len(t)
+    if n == 2:
+        return np.concatenate([slope, slope])
+    if n == 3:
+        A = np.array([[1.0, 1.0, 0.0], [dx[1], 2 * (dx[0] + dx[1]), dx[0]], [0.0, 1.0, 1.0]])
+        b = np.stack([2 * slope[0], 3 * (dxr[0] * slope[1] + dxr[1] * slope[0]), 2 * slope[1]])
+        return np.linalg.solve(A, b.reshape(3, -1)).reshape(b.shape)
+    lower, diag, upper = np.zeros(n), np.empty(n), np.zeros(n)
+    diag[1:-1] = 2 * (dx[:-1] + dx[1:])
+    lower[1:-1] = dx[1:]
+    upper[1:-1] = dx[:-1]
+    b = np.empty((n,) + slope.shape[1:])
+    b[1:-1] = 3 * (dxr[1:] * slope[:-1] + dxr[:-1] * slope[1:])
+    d = t[2] - t[0]
+    diag[0], upper[0] = dx[1], d
+    b[0] = ((dxr[0] + 2 * d) * dxr[1] * slope[0] + dxr[0] ** 2 * slope[1]) / d
+    d = t[-1] - t[-3]
+    diag[-1], lower[-1] = dx[-2], d
+    b[-1] = (dxr[-1] ** 2 * slope[-2] + (2 * d + dxr[-1]) * dxr[-2] * slope[-1]) / d
+    return _tridiagonal(lower, diag, upper, b)
+
+
+def _tridiagonal(lower: np.ndarray, diag: np.ndarray, upper: np.ndarray,
+                 b: np.ndarray) -> np.ndarray:
+    """x with lower_i x_{i-1} + diag_i x_i + upper_i x_{i+1} = b_i, by elimination without
+    pivoting (stable for the spline's system: after its first row it is diagonally
+    dominant). b: (n, ...), every channel solved at once."""
+    n = len(diag)
+    den, ratio = [0.0] * n, [0.0] * n  # ratio_i = upper_i / den_i
+    lo, di, up = lower.tolist(), diag.tolist(), upper.tolist()
+    den[0] = di[0]
+    ratio[0] = up[0] / den[0]
+    for i in range(1, n):
+        den[i] = di[i] - lo[i] * ratio[i - 1]
+        ratio[i] = up[i] / den[i]
+    den_, ratio_ = np.array(den), np.array(ratio)
+    shape = (-1,) + (1,) * (b.ndim - 1)
+    forward = linear_recurrence(-(lower / den_), b / den_.reshape(shape))
+    return linear_recurrence(-ratio_[::-1], forward[::-1])[::-1]
+
+
+def linear_recurrence(a: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """y with y_0 = p_0 and y_i = a_i y_{i-1} + p_i (a: (n,), p: (n, ...)).
+
+    Solved in blocks of about sqrt(n) samples, every block at once from a zero start, then
+    each block corrected by the previous block's last value times the block's running
+    product of a: about 2 sqrt(n) numpy operations instead of n.
+    """
+    n = len(p)
+    B = max(1, math.isqrt(n))
+    nb = -(-n // B)
+    rest = p.shape[1:]
+    A = np.zeros(nb * B)
+    A[:n] = a
+    A = A.reshape(nb, B)
+    Y = np.zeros((nb * B,) + rest)
+    Y[:n] = p
+    Y = Y.reshape((nb, B) + rest)
+    G = np.empty((nb, B))  # G[b, i]: how y[b, i] depends on the value before block b
+    G[:, 0] = A[:, 0]
+    col = (slice(None),) + (None,) * len(rest)
+    for i in range(1, B):
+        Y[:, i] += A[:, i][col] * Y[:, i - 1]
+        G[:, i] = A[:, i] * G[:, i - 1]
+    for k in range(1, nb):
+        Y[k] += G[k][col] * Y[k - 1, -1]
+    return Y.reshape((nb * B,) + rest)[:n]
+
+
+def savgol_derivative(x: np.ndarray, window: int, order: int, delta: float) -> np.ndarray:
+    """dx/dt along axis 0 by Savitzky-Golay (scipy's savgol_filter(x, window, order,
+    deriv=1, delta=delta, axis=0, mode="interp")): at each sample the slope of the
+    least-squares polynomial of `order` through the centred `window` samples; in the first
+    and last window // 2 samples, the slope of the polynomial fitted to the first (last)
+    `window` samples. x: (n, ...) with n >= window; delta: sample period [s]; window odd."""
+    x = np.asarray(x, dtype=float)
+    n = len(x)
+    if not (0 <= order < window <= n and window % 2 == 1):
+        raise ValueError(f"need 0 <= order < window <= len(x), window odd, got order "
+                         f"{order}, window {window}, {n} samples")
+    if order < 1:
+        return np.zeros_like(x)
+    half = window // 2
+    # positions scaled to [-1, 1] keep the fit well conditioned for long windows
+    powers = (np.arange(-half, half + 1) / half) ** np.arange(order + 1)[:, None]
+    rhs = np.zeros(order + 1)
+    rhs[1] = 1.0 / (half * delta)
+    w = np.linalg.lstsq(powers, rhs, rcond=None)[0]  # weight of x[k + j], j = -half .. half
+    w = 0.5 * (w[half + 1:] - w[half - 1::-1])  # odd: w_j = -w_{-j}, j = 1 .. half
+    y = np.zeros_like(x)
+    inner = slice(half, n - half)
+    y[inner] = sum(w[j - 1] * (x[half + j:n - half + j] - x[half - j:n - half - j])
+                   for j in range(1, half + 1))
+    flat = x.reshape(n, -1)
+    for start, sl in ((0, slice(0, half)), (n - window, slice(n - half, n))):
+        coef = np.polyfit(np.arange(window, dtype=float), flat[start:start + window], order)
+        coef = coef[:-1] * np.arange(order, 0, -1, dtype=float)[:, None]
+        at = np.arange(sl.start - start, sl.stop - start, dtype=float)[:, None]
+        y[sl] = (np.polyval(coef, at) / delta).reshape((len(at),) + x.shape[1:])
+    return y
+
+
+def correlate_valid(x: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """c_j = sum_k x_{j+k} r_k for j = 0 .. len(x) - len(r), per channel (scipy's
+    correlate(x[:, i], r[:, i], mode="valid")). x: (K, ...), r: (N, ...), K >= N."""
+    x, r = np.asarray(x, dtype=float), np.asarray(r, dtype=float)
+    K, N = len(x), len(r)
+    if N > K or x.shape[1:] != r.shape[1:]:
+        raise ValueError(f"need len(r) <= len(x) and the same channels, got {x.shape} and "
+                         f"{r.shape}")
+    if (K - N + 1) * N <= DIRECT_CORRELATION_MAX:
+        xs, rs = x.reshape(K, -1), r.reshape(N, -1)
+        out = np.stack([np.correlate(xs[:, i], rs[:, i], mode="valid")
+                        for i in range(xs.shape[1])], axis=1)
+        return out.reshape((K - N + 1,) + x.shape[1:])
+    size = 1 << (K - 1).bit_length()  # >= K: the valid lags never wrap around
+    spectrum = np.fft.rfft(x, size, axis=0) * np.conj(np.fft.rfft(r, size, axis=0))
+    return np.fft.irfft(spectrum, size, axis=0)[:K - N + 1]
