@@ -181,3 +181,28 @@ def test_the_program_freezes_what_is_left_before_the_interpreter_exits() -> None
     code, frozen, threshold = out.stdout.split()[-3:]
     assert code == "2" and frozen == "True"  # no command: the help and exit code 2
     assert int(threshold) > 700  # fewer collections than Python's default
+
+
+def test_a_step_with_a_measured_log_imports_no_scipy(tmp_path: Path) -> None:
+    """scipy.interpolate and scipy.signal took 0.6 s of the robot user's wait between two
+    trials; the alignment needs neither."""
+    import yaml
+
+    from ilc_pin.cli import main
+    from ilc_pin.logwriters import write_log
+    from robot_loop import Robot
+
+    data = yaml.safe_load((ROOT / "configs/robot/ur5_position_circle.yaml").read_text())
+    data["time"] = {"dt": 0.001, "T": 0.5}
+    config, session = tmp_path / "ur5.yaml", tmp_path / "session"
+    config.write_text(yaml.safe_dump(data, sort_keys=False))
+    assert main(["step", str(config), "--session", str(session)]) == 0
+    _, recorded = Robot(data).play(session / "command.npz")
+    log = write_log(tmp_path / "trial0.csv", recorded)
+    argv = ["step", str(config), "--session", str(session), "--measured", str(log)]
+    loaded = imported_after("import contextlib, io\nfrom ilc_pin.cli import main\n"
+                            f"with contextlib.redirect_stdout(io.StringIO()):\n"
+                            f"    assert main({argv!r}) == 0")
+    assert "ilc_pin" in loaded and "pinocchio" in loaded  # it did run
+    assert "scipy" not in loaded
+    assert (session / "trials" / "trial_0000.npz").is_file()
