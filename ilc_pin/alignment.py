@@ -34,7 +34,7 @@ import numpy as np
 from .config import MeasurementCfg
 from .errors import MeasuredDataError
 from .measured import MeasuredLog
-from .signals import CubicSpline, correlate_valid, savgol_derivative
+from .signals import Butterworth, CubicSpline, correlate_valid, savgol_derivative
 
 log = logging.getLogger(__name__)
 
@@ -220,8 +220,8 @@ class _Uniform:
                     f"{log_.source}: measurement.lowpass_hz = {cfg.lowpass_hz} Hz is not below "
                     f"the log's Nyquist frequency {0.5 * rate:.4g} Hz; choose a lower cut-off")
             cutoffs.append((cfg.lowpass_hz, cfg.lowpass_order))
-        self.sos = _butterworths(cutoffs, rate)
-        self.min_samples = max([3 * (2 * len(s) + 1) + 1 for s in self.sos] + [4])
+        self.filters = [Butterworth(order, fc, rate) for fc, order in cutoffs]
+        self.min_samples = max([3 * (2 * f.sections + 1) + 1 for f in self.filters] + [4])
         if len(self.t) < self.min_samples:
             raise MeasuredDataError(f"{log_.source}: only {len(log_.t)} samples; the log needs "
                                     f"at least {self.min_samples} to be resampled")
@@ -233,10 +233,8 @@ class _Uniform:
 
     def _filtered(self, t: np.ndarray, x: np.ndarray) -> np.ndarray:
         xg = CubicSpline(t, x)(self.t)
-        if self.sos:
-            from scipy.signal import sosfiltfilt  # only here: scipy.signal takes ~0.4 s to import
-            for sos in self.sos:
-                xg = sosfiltfilt(sos, xg, axis=0)
+        for f in self.filters:
+            xg = f.filtfilt(xg)
         return xg
 
     def _velocity(self, log_: MeasuredLog, cfg: MeasurementCfg, qg: np.ndarray
@@ -275,12 +273,3 @@ class _Uniform:
             frac = 0.5 * (c0 - c2) / den if den > 0 else 0.0
         return float(lo + (j + frac) * dT)
 
-
-def _butterworths(cutoffs: list[tuple[float, int]], rate: float) -> list[np.ndarray]:
-    """Second-order sections of the Butterworth low-passes (cut-off [Hz], order) at rate [Hz].
-    scipy.signal is imported only when a filter is asked for (decimation or lowpass_hz)."""
-    if not cutoffs:
-        return []
-    from scipy.signal import butter
-
-    return [butter(order, fc, fs=rate, output="sos") for fc, order in cutoffs]

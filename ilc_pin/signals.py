@@ -8,6 +8,7 @@ further axes are channels, all filtered or interpolated at once.
 - `CubicSpline`: the not-a-knot cubic spline through (t_k, y_k), read at any times.
 - `savgol_derivative`: the Savitzky-Golay first derivative, polynomial fits at the edges.
 - `correlate_valid`: the cross-correlation of a long signal with a short one, valid part.
+- `Butterworth`: a digital Butterworth low-pass, run forward and backward (zero phase).
 """
 
 from __future__ import annotations
@@ -114,13 +115,13 @@ def linear_recurrence(a: np.ndarray, p: np.ndarray) -> np.ndarray:
     B = max(1, math.isqrt(n))
     nb = -(-n // B)
     rest = p.shape[1:]
-    A = np.zeros(nb * B)
+    A = np.zeros(nb * B, dtype=a.dtype)
     A[:n] = a
     A = A.reshape(nb, B)
-    Y = np.zeros((nb * B,) + rest)
+    Y = np.zeros((nb * B,) + rest, dtype=np.result_type(a, p))
     Y[:n] = p
     Y = Y.reshape((nb, B) + rest)
-    G = np.empty((nb, B))  # G[b, i]: how y[b, i] depends on the value before block b
+    G = np.empty((nb, B), dtype=a.dtype)  # G[b, i]: how y[b, i] depends on the value before b
     G[:, 0] = A[:, 0]
     col = (slice(None),) + (None,) * len(rest)
     for i in range(1, B):
@@ -180,3 +181,48 @@ def correlate_valid(x: np.ndarray, r: np.ndarray) -> np.ndarray:
     size = 1 << (K - 1).bit_length()  # >= K: the valid lags never wrap around
     spectrum = np.fft.rfft(x, size, axis=0) * np.conj(np.fft.rfft(r, size, axis=0))
     return np.fft.irfft(spectrum, size, axis=0)[:K - N + 1]
+
+
+class Butterworth:
+    """The digital Butterworth low-pass of `order` with cut-off `cutoff_hz` at `rate_hz`
+    (scipy's butter(order, cutoff_hz, fs=rate_hz): the analog prototype's poles, the
+    cut-off pre-warped, the bilinear transform), run forward and backward for zero phase
+    (scipy's sosfiltfilt with its defaults: the signal extended at each end by `padlen`
+    samples reflected about its end value, each pass started in the steady state for its
+    first sample)."""
+
+    def __init__(self, order: int, cutoff_hz: float, rate_hz: float) -> None:
+        if not (order >= 1 and 0 < cutoff_hz < 0.5 * rate_hz):
+            raise ValueError(f"need order >= 1 and 0 < cut-off < rate / 2, got order {order}, "
+                             f"cut-off {cutoff_hz} Hz at {rate_hz} Hz")
+        warped = 4.0 * math.tan(math.pi * cutoff_hz / rate_hz)
+        m = np.arange(1 - order, order, 2)
+        analog = -warped * np.exp(1j * np.pi * m / (2 * order))
+        self.poles = (4.0 + analog) / (4.0 - analog)
+        gain = warped ** order * np.real(1.0 / np.prod(4.0 - analog))
+        #: H(1), the DC gain (1 up to rounding): zeros at z = -1, the gain above
+        self.dc = float(np.real(gain * 2.0 ** order / np.prod(1.0 - self.poles)))
+        self.order = order
+        self.sections = (order + 1) // 2  # second-order sections, as scipy counts them
+        self.padlen = 3 * (2 * self.sections + 1 - order % 2)
+
+    def filtfilt(self, x: np.ndarray) -> np.ndarray:
+        """x (n, ...) filtered along axis 0 forward and backward; n > padlen."""
+        x = np.asarray(x, dtype=float)
+        e = self.padlen
+        if len(x) <= e:
+            raise ValueError(f"the signal needs more than {e} samples, got {len(x)}")
+        ext = np.concatenate([2 * x[0] - x[e:0:-1], x, 2 * x[-1] - x[-2:-e - 2:-1]])
+        y = self._from_steady_state(ext)
+        y = self._from_steady_state(y[::-1])[::-1]
+        return y[e:len(y) - e]
+
+    def _from_steady_state(self, x: np.ndarray) -> np.ndarray:
+        """The filter's response to x started in its steady state for x[0]: by linearity,
+        H(1) x[0] plus its response to x - x[0] from rest."""
+        w = (x - x[0]).astype(complex)
+        for p in self.poles:  # first-order sections (1 + 1/z) / (1 - p/z), unit DC gain
+            v = w.copy()
+            v[1:] += w[:-1]
+            w = linear_recurrence(np.full(len(v), p), v * (0.5 * (1.0 - p)))
+        return self.dc * (x[0] + w.real)

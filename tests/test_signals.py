@@ -125,3 +125,31 @@ def test_the_valid_cross_correlation_matches_scipy_directly_and_by_fft(K, N):
     expected = np.stack([correlate(x[:, i], r[:, i], mode="valid") for i in range(7)], axis=1)
     assert ((K - N + 1) * N > signals.DIRECT_CORRELATION_MAX) == (K == 5000)  # both paths
     assert_close(correlate_valid(x, r), expected, 1e-12)
+
+
+@pytest.mark.parametrize(("order", "cutoff", "rate", "n"), [
+    (4, 100.0, 500.0, 1200),  # anti-aliasing for a 250 Hz grid (0.4 x its rate)
+    (2, 20.0, 1000.0, 2300),  # the UR5 MuJoCo walk-through's measurement.lowpass_hz
+    (1, 20.0, 1000.0, 500), (3, 20.0, 1000.0, 500), (5, 5.0, 1000.0, 2000),
+    (8, 200.0, 500.0, 300), (2, 20.0, 1000.0, 10)])
+def test_the_zero_phase_butterworth_matches_scipy_butter_and_sosfiltfilt(order, cutoff, rate, n):
+    from scipy.signal import butter, sosfiltfilt
+
+    x = 1.0 + motion(np.arange(n) / rate)
+    sos = butter(order, cutoff, fs=rate, output="sos")
+    ours = signals.Butterworth(order, cutoff, rate)
+    assert ours.sections == len(sos)
+    assert_close(ours.filtfilt(x), sosfiltfilt(sos, x, axis=0), 1e-12)
+    assert_close(ours.filtfilt(x[:, 0]), sosfiltfilt(sos, x[:, 0]), 1e-12)
+
+
+def test_the_butterworth_refuses_a_signal_no_longer_than_its_padding_as_scipy_does():
+    from scipy.signal import butter, sosfiltfilt
+
+    x = np.ones((9, 2))
+    with pytest.raises(ValueError, match="padlen"):
+        sosfiltfilt(butter(2, 20.0, fs=1000.0, output="sos"), x, axis=0)
+    with pytest.raises(ValueError, match="more than 9 samples"):
+        signals.Butterworth(2, 20.0, 1000.0).filtfilt(x)
+    with pytest.raises(ValueError, match="cut-off"):
+        signals.Butterworth(2, 500.0, 1000.0)

@@ -183,9 +183,15 @@ def test_the_program_freezes_what_is_left_before_the_interpreter_exits() -> None
     assert int(threshold) > 700  # fewer collections than Python's default
 
 
-def test_a_step_with_a_measured_log_imports_no_scipy(tmp_path: Path) -> None:
+@pytest.mark.parametrize("change", [{}, {"measurement": {"lowpass_hz": 20.0}},
+                                    {"time": {"dt": 0.004, "T": 0.5}}],
+                         ids=["plain", "low-pass", "decimated"])
+def test_a_step_with_a_measured_log_imports_no_scipy(tmp_path: Path, change: dict) -> None:
     """scipy.interpolate and scipy.signal took 0.6 s of the robot user's wait between two
-    trials; the alignment needs neither."""
+    trials; the alignment needs neither, also when it filters (measurement.lowpass_hz, or
+    the anti-aliasing low-pass when the 500 Hz log is read on a 250 Hz grid)."""
+    import json
+
     import yaml
 
     from ilc_pin.cli import main
@@ -194,6 +200,7 @@ def test_a_step_with_a_measured_log_imports_no_scipy(tmp_path: Path) -> None:
 
     data = yaml.safe_load((ROOT / "configs/robot/ur5_position_circle.yaml").read_text())
     data["time"] = {"dt": 0.001, "T": 0.5}
+    data.update(change)
     config, session = tmp_path / "ur5.yaml", tmp_path / "session"
     config.write_text(yaml.safe_dump(data, sort_keys=False))
     assert main(["step", str(config), "--session", str(session)]) == 0
@@ -205,4 +212,6 @@ def test_a_step_with_a_measured_log_imports_no_scipy(tmp_path: Path) -> None:
                             f"    assert main({argv!r}) == 0")
     assert "ilc_pin" in loaded and "pinocchio" in loaded  # it did run
     assert "scipy" not in loaded
-    assert (session / "trials" / "trial_0000.npz").is_file()
+    alignment = json.loads((session / "session.json").read_text())["trials"][0]["alignment"]
+    filtered = alignment["lowpass_hz"] or alignment["antialias_hz"]
+    assert (filtered is not None) == bool(change)  # the filtered path was taken
