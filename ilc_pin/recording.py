@@ -10,9 +10,8 @@ and the motion appears in the log `delay_samples` trial samples later.
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import CubicHermiteSpline
-
 from .measured import MeasuredLog, validated
+from .signals import CubicHermite
 from .trial import Trial
 
 #: Time constant [s] of the robot's stop after the trial (velocity ~ exp(-s / STOP_TIME)).
@@ -42,7 +41,7 @@ def record(trial: Trial, joint_names: tuple[str, ...] | list[str], rate_hz: floa
     stamps[0] = max(stamps[0], 0.0)
     shown = stamps - lead_in - delay_samples * dT  # the trial time the log shows
     tau = np.clip(shown, 0.0, T)
-    spline = CubicHermiteSpline(t - t[0], q, v, axis=0)
+    spline = CubicHermite(t - t[0], q, v)
     after = np.maximum(shown - T, 0.0)[:, None]
     decay = np.exp(-after / STOP_TIME)
     q_true = spline(tau) + v[-1] * STOP_TIME * (1.0 - decay)

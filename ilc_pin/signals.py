@@ -1,11 +1,12 @@
-"""The few signal-processing tools a measured trial needs, in numpy alone.
+"""The few signal-processing tools measured trials and the Q-filter need, in numpy alone.
 
 They are the textbook definitions scipy implements (tests compare against scipy itself):
-importing scipy.interpolate and scipy.signal costs about 0.6 s, which a robot user would
-wait before every update between two trials. Arrays are time-major: axis 0 is time, any
+importing scipy.interpolate and scipy.signal takes more than half a second, which a robot
+user would wait in every `ilc-pin step` between two trials. Arrays are time-major: axis 0 is time, any
 further axes are channels, all filtered or interpolated at once.
 
-- `CubicSpline`: the not-a-knot cubic spline through (t_k, y_k), read at any times.
+- `CubicSpline`: the not-a-knot cubic spline through (t_k, y_k), read at any times;
+  `CubicHermite`: the piecewise cubic through given values and slopes.
 - `savgol_derivative`: the Savitzky-Golay first derivative, polynomial fits at the edges.
 - `correlate_valid`: the cross-correlation of a long signal with a short one, valid part.
 - `Butterworth`: a digital Butterworth low-pass, run forward and backward (zero phase).
@@ -21,39 +22,34 @@ import numpy as np
 DIRECT_CORRELATION_MAX = 2_000_000
 
 
-class CubicSpline:
-    """The not-a-knot cubic spline through (t_k, y_k), k = 0 .. n-1 (scipy's CubicSpline
-    with its defaults): twice continuously differentiable, with a continuous third
-    derivative at t_1 and t_{n-2}; a parabola through 3 points, a line through 2.
-    Extrapolated by the end pieces.
+class CubicHermite:
+    """The piecewise cubic through (t_k, y_k) with slopes dydx_k (scipy's
+    CubicHermiteSpline), read at any times; extrapolated by the end pieces.
 
-    t: (n,) strictly increasing knots [s]; y: (n, ...) values.
+    t: (n,) strictly increasing knots [s], n >= 2; y, dydx: (n, ...) values and slopes.
     """
 
-    def __init__(self, t: np.ndarray, y: np.ndarray) -> None:
-        t = np.asarray(t, dtype=float)
-        y = np.asarray(y, dtype=float)
-        if t.ndim != 1 or len(t) < 2 or y.shape[:1] != t.shape:
-            raise ValueError(f"need n >= 2 knots t (n,) and values y (n, ...), got "
-                             f"{t.shape} and {y.shape}")
-        if not np.isfinite(y).all():
-            raise ValueError("the values y must be finite")
-        dx = np.diff(t)
-        if not np.all(dx > 0):
-            raise ValueError("the knots t must be strictly increasing")
-        dxr = dx.reshape((-1,) + (1,) * (y.ndim - 1))
-        slope = np.diff(y, axis=0) / dxr
-        s = _slopes(t, dx, dxr, slope)
+    def __init__(self, t: np.ndarray, y: np.ndarray, dydx: np.ndarray) -> None:
+        t, y = _knots(t, y)
+        s = np.asarray(dydx, dtype=float)
+        if s.shape != y.shape:
+            raise ValueError(f"the slopes have shape {s.shape}, the values {y.shape}")
+        dxr, slope = _secants(t, y)
         c3 = (s[:-1] + s[1:] - 2 * slope) / dxr
         self.t = t
         self.c = np.stack([c3 / dxr, (slope - s[:-1]) / dxr - c3, s[:-1], y[:-1]])
 
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        """The spline at times x (m,) [s]: shape (m, ...); NaN where x is NaN."""
+    def __call__(self, x: np.ndarray, nu: int = 0) -> np.ndarray:
+        """The cubic (nu = 0) or its first derivative (nu = 1) at times x (m,) [s]: shape
+        (m, ...); NaN where x is NaN."""
         x = np.asarray(x, dtype=float)
         i = np.clip(np.searchsorted(self.t, x, side="right") - 1, 0, len(self.t) - 2)
         d = (x - self.t[i]).reshape(x.shape + (1,) * (self.c.ndim - 2))
         c = self.c[:, i]
+        if nu == 1:
+            return c[2] + 2 * c[1] * d + 3 * c[0] * (d * d)
+        if nu != 0:
+            raise ValueError(f"nu must be 0 or 1, got {nu}")
         z = d  # the powers summed as scipy's PPoly sums them, for the same rounding
         out = c[3] + c[2] * z
         z = z * d
@@ -61,9 +57,43 @@ class CubicSpline:
         return out + c[0] * (z * d)
 
 
-def _slopes(t: np.ndarray, dx: np.ndarray, dxr: np.ndarray, slope: np.ndarray) -> np.ndarray:
+class CubicSpline(CubicHermite):
+    """The not-a-knot cubic spline through (t_k, y_k), k = 0 .. n-1 (scipy's CubicSpline
+    with its defaults): twice continuously differentiable, with a continuous third
+    derivative at t_1 and t_{n-2}; a parabola through 3 points, a line through 2.
+    Extrapolated by the end pieces.
+
+    t: (n,) strictly increasing knots [s]; y: (n, ...) finite values.
+    """
+
+    def __init__(self, t: np.ndarray, y: np.ndarray) -> None:
+        t, y = _knots(t, y)
+        super().__init__(t, y, _not_a_knot_slopes(t, y))
+
+
+def _knots(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.ndim != 1 or len(t) < 2 or y.shape[:1] != t.shape:
+        raise ValueError(f"need n >= 2 knots t (n,) and values y (n, ...), got "
+                         f"{t.shape} and {y.shape}")
+    if not np.isfinite(y).all():
+        raise ValueError("the values y must be finite")
+    if not np.all(np.diff(t) > 0):
+        raise ValueError("the knots t must be strictly increasing")
+    return t, y
+
+
+def _secants(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The knot spacings, shaped to broadcast against y, and the secant slopes."""
+    dxr = np.diff(t).reshape((-1,) + (1,) * (y.ndim - 1))
+    return dxr, np.diff(y, axis=0) / dxr
+
+
+def _not_a_knot_slopes(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     """The spline's first derivative at the knots, (n, ...): the not-a-knot system."""
-    n = len(t)
+    n, dx = len(t), np.diff(t)
+    dxr, slope = _secants(t, y)
     if n == 2:
         return np.concatenate([slope, slope])
     if n == 3:

@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.interpolate import CubicHermiteSpline
 from scipy.interpolate import CubicSpline as ScipySpline
 from scipy.signal import correlate, savgol_filter
 
 from ilc_pin import signals
-from ilc_pin.signals import CubicSpline, correlate_valid, linear_recurrence, savgol_derivative
+from ilc_pin.signals import (CubicHermite, CubicSpline, correlate_valid, linear_recurrence,
+                             savgol_derivative)
 
 RATE = 500.0
 
@@ -69,6 +71,16 @@ def test_non_finite_values_are_refused_and_a_nan_time_reads_nan_as_in_scipy():
         ScipySpline(t, y, axis=0)
     with pytest.raises(ValueError, match="finite"):
         CubicSpline(t, y)
+
+
+@pytest.mark.parametrize("n", [2, 3, 300])
+def test_the_hermite_cubic_and_its_derivative_match_scipy(n):
+    t = jittered(n, seed=n)
+    y, dydx = motion(t, seed=n), motion(t, seed=n + 1)
+    x = np.linspace(t[0] - 0.01, t[-1] + 0.01, 555)
+    theirs = CubicHermiteSpline(t, y, dydx, axis=0)
+    for nu in (0, 1):
+        assert_close(CubicHermite(t, y, dydx)(x, nu), theirs(x, nu), 1e-12)
 
 
 def test_knots_that_do_not_increase_are_refused():

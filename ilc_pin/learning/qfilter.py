@@ -2,15 +2,17 @@
 
     u_ff^{i+1} = Q(u_ff^i + sum_j delta_j(trial i))
 
-Q is a Butterworth low-pass of the given order run forward and backward (scipy's
-`sosfiltfilt`): no phase lag, magnitude |H(f)|^2 (so -6 dB at the cut-off), odd
-extension at both ends so a constant or a ramp passes unchanged. It works with every
+Q is a Butterworth low-pass of the given order run forward and backward
+(`ilc_pin.signals.Butterworth`, as scipy's `sosfiltfilt`): no phase lag, magnitude
+|H(f)|^2 (so -6 dB at the cut-off), odd extension at both ends so a constant or a ramp passes unchanged. It works with every
 learning law, since it acts on the summed result.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from ..signals import Butterworth
 
 
 class QFilter:
@@ -22,17 +24,14 @@ class QFilter:
         if not 0.0 < cutoff_hz < nyquist:
             raise ValueError(f"cut-off {cutoff_hz} Hz must lie in (0, {nyquist:g}) Hz, "
                              f"the Nyquist frequency for dt = {dt} s")
-        from scipy import signal  # imported here: scipy.signal takes ~1 s to import
-
         self.cutoff_hz, self.order, self.dt = cutoff_hz, order, dt
-        self.sos = signal.butter(order, cutoff_hz, fs=1.0 / dt, output="sos")
-        self._filtfilt = signal.sosfiltfilt
+        self.butterworth = Butterworth(order, cutoff_hz, 1.0 / dt)
 
     @property
     def min_samples(self) -> int:
         """Shortest signal the forward-backward filter can pad (scipy's default padlen)."""
-        return 3 * (2 * len(self.sos) + 1) + 1
+        return 3 * (2 * self.butterworth.sections + 1) + 1
 
     def __call__(self, u: np.ndarray) -> np.ndarray:
         """Filter along time (axis 0); u shape (N, ...) -> same shape."""
-        return self._filtfilt(self.sos, u, axis=0)
+        return self.butterworth.filtfilt(u)
