@@ -1,8 +1,9 @@
 """Time a whole `ilc-pin step CONFIG --session DIR --measured LOG` process: what a robot
 user waits between two trials, start-up and imports included.
 
-A simulated robot the learner does not know (tests/robot_loop.py) plays each command and
-its 500 Hz log is written as CSV; then the step process is timed, interleaved with a
+Each repeat starts a session (not timed), a simulated robot the learner does not know
+(tests/robot_loop.py) plays its first command, its 500 Hz log is written as CSV, and the
+step that reads it, updates and writes the next command is timed, interleaved with a
 baseline process that only imports numpy and pinocchio (the floor of any step). Prints the
 medians and their ratio.
 
@@ -58,9 +59,10 @@ def main() -> None:
         config, session = tmp / args.config.name, tmp / "session"
         config.write_text(yaml.safe_dump(data, sort_keys=False))
         step = [sys.executable, "-m", "ilc_pin", "step", str(config), "--session", str(session)]
-        timed(step)  # the first command; also builds what is not built yet
         steps, baselines = [], []
         for k in range(args.repeats):
+            shutil.rmtree(session, ignore_errors=True)  # each time trial 0 and its update:
+            timed(step)  # the first command (a session stops once it converges)
             _, log = robot.play(session / "command.npz")
             csv = write_csv(tmp / f"trial{k}.csv", log)
             baselines.append(timed(BASELINE))
@@ -68,7 +70,7 @@ def main() -> None:
     finally:
         shutil.rmtree(tmp)
     s, b = float(np.median(steps)), float(np.median(baselines))
-    print(f"{args.config.name} (lowpass_hz {args.lowpass}), {args.repeats} trials, load "
+    print(f"{args.config.name} (lowpass_hz {args.lowpass}), {args.repeats} repeats, load "
           f"{os.getloadavg()[0]:.2f}:")
     print(f"  whole `ilc-pin step --measured` process: {1e3 * s:.0f} ms (median; "
           f"min {1e3 * min(steps):.0f}, max {1e3 * max(steps):.0f})")
