@@ -17,6 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from conftest import PAPER
+from text_edits import edited_text
 from ilc_pin.cli import main
 from ilc_pin.config import load_config
 from ilc_pin.errors import IlcError
@@ -137,20 +138,9 @@ text_edits = st.lists(st.tuples(st.sampled_from(["insert", "delete", "duplicate"
 @FUZZ
 @given(source=st.sampled_from(SHIPPED), edits=text_edits)
 def test_a_mutated_yaml_text_loads_or_raises_ilc_error(tmp_path: Path, source, edits) -> None:
-    lines = source.read_text().splitlines(keepends=True)
-    for kind, where, piece in edits:
-        i = min(int(where * len(lines)), len(lines) - 1)
-        if kind == "insert":
-            col = int(where * 1000) % (len(lines[i]) + 1)
-            lines[i] = lines[i][:col] + piece + lines[i][col:]
-        elif kind == "delete" and len(lines) > 1:
-            del lines[i]
-        elif kind == "duplicate":
-            lines.insert(i, lines[i])
-        else:
-            lines[i] = "  " + lines[i]
+    text = edited_text(source, edits)
     path = tmp_path / "c.yaml"
-    path.write_bytes("".join(lines).encode("utf-8", errors="surrogateescape"))
+    path.write_bytes(text.encode("utf-8", errors="surrogateescape"))
     loads_or_ilc_error(path)
 
 

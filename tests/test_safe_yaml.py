@@ -14,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from conftest import PAPER, ROOT
+from text_edits import edited_text
 from ilc_pin import results, safe_yaml
 from ilc_pin.safe_yaml import (MAX_DEPTH, CStrictLoader, StrictLoader, YamlError, dump_yaml,
                                read_yaml, read_yaml_file)
@@ -171,22 +172,11 @@ def test_where_both_loaders_read_a_mutated_config_they_read_the_same_data(source
                                                                           ) -> None:
     """libyaml accepts a few texts the pure-Python scanner refuses (a tab inside a plain
     scalar: the config's own validation then names the key); never other data."""
-    lines = source.read_text().splitlines(keepends=True)
-    for kind, where, piece in edits:
-        i = min(int(where * len(lines)), len(lines) - 1)
-        if kind == "insert":
-            col = int(where * 1000) % (len(lines[i]) + 1)
-            lines[i] = lines[i][:col] + piece + lines[i][col:]
-        elif kind == "delete" and len(lines) > 1:
-            del lines[i]
-        elif kind == "duplicate":
-            lines.insert(i, lines[i])
-        else:
-            lines[i] = "  " + lines[i]
+    text = edited_text(source, edits)
     read = []
     for loader in LOADERS:
         try:
-            read.append(read_yaml("".join(lines), loader))
+            read.append(read_yaml(text, loader))
         except YamlError:
             read.append(YamlError)
     if YamlError not in read:
