@@ -158,7 +158,7 @@ def known_robot_names() -> list[str]:
 def is_known_name(name: str) -> bool:
     """True if `load_robot` accepts name as a robot name. The local and hand-written names
     are answered without scanning the installed package's file list."""
-    return name in LOCAL_ROBOTS or name in HAND_WRITTEN or name in registry()
+    return entry(name) is not None
 
 
 def entry(name: str) -> RegistryEntry | None:

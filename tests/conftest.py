@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import re
+import shutil
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
@@ -61,6 +62,19 @@ def made_run(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], Path]:
         return cache[name]
 
     return make
+
+
+@pytest.fixture
+def planar(made_run: Callable[[str], Path], tmp_path: Path) -> Path:
+    """A private copy of the 4-trial planar run (tests may damage it)."""
+    return Path(shutil.copytree(made_run("planar_joint"), tmp_path / "planar"))
+
+
+def edit_config(run: Path, **sections: object) -> None:
+    """Replace top-level sections of a result folder's config.yaml."""
+    config = yaml.safe_load((run / "config.yaml").read_text())
+    config.update(sections)
+    (run / "config.yaml").write_text(yaml.safe_dump(config))
 
 
 # ---- browser -------------------------------------------------------------------------

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import yaml
 
+from conftest import edit_config
 from ilc_pin.errors import ResultsError, RobotError
 from ilc_pin.results import list_trials, read_trial, trial_path, write_json, write_trial
 from ilc_pin.viewer import build_timeline, load_replay, parse_iterations
@@ -27,18 +28,6 @@ def _planar_tip(q: np.ndarray) -> np.ndarray:
     """Closed-form tip of the planar 2-link arm (l1 = l2 = 1 m), shape (K, 3)."""
     a, b = q[:, 0], q[:, 0] + q[:, 1]
     return np.column_stack([np.cos(a) + np.cos(b), np.sin(a) + np.sin(b), np.zeros(len(q))])
-
-
-@pytest.fixture
-def planar(made_run, tmp_path: Path) -> Path:
-    """A private copy of the 4-trial planar run (tests may damage it)."""
-    return Path(shutil.copytree(made_run("planar_joint"), tmp_path / "planar"))
-
-
-def _edit_config(run: Path, **sections: object) -> None:
-    config = yaml.safe_load((run / "config.yaml").read_text())
-    config.update(sections)
-    (run / "config.yaml").write_text(yaml.safe_dump(config))
 
 
 # ---- what is shown -----------------------------------------------------------------------
@@ -64,7 +53,7 @@ def test_a_joint_space_replay_traces_the_tip_and_its_reference_by_forward_kinema
 
 def test_a_task_space_replay_draws_the_reference_on_its_axes_and_has_no_ghost(
         planar: Path) -> None:
-    _edit_config(planar, output={"type": "task", "frame": "ee", "axes": ["x"],
+    edit_config(planar, output={"type": "task", "frame": "ee", "axes": ["x"],
                                  "jacobian": "full"})
     x_ref = np.linspace(1.2, 1.5, 101)
     for path in list_trials(planar):  # task runs store r = [x; x_dot] of the frame
@@ -216,7 +205,7 @@ def test_a_run_whose_urdf_is_gone_names_the_path_and_how_to_fix_it(planar: Path,
     urdf.parent.mkdir()
     shutil.copy(REPO / "robots" / "planar_2link.urdf", urdf)
     config = yaml.safe_load((planar / "config.yaml").read_text())
-    _edit_config(planar, robot={**config["robot"], "source": str(urdf)})
+    edit_config(planar, robot={**config["robot"], "source": str(urdf)})
     assert load_replay(planar).robot.name == "my_arm"
     urdf.unlink()
     with pytest.raises(RobotError) as err:

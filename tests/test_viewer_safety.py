@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import logging
 import re
-import shutil
 import socket
 import threading
 from pathlib import Path
@@ -15,22 +14,12 @@ from pathlib import Path
 import pytest
 import yaml
 
+from conftest import edit_config
 from ilc_pin.cli import main
 from ilc_pin.viewer import MeshcatServer
 from ilc_pin.viewer.server import ViewerError
 
 REPO = Path(__file__).resolve().parent.parent
-
-
-@pytest.fixture
-def planar(made_run, tmp_path: Path) -> Path:
-    return Path(shutil.copytree(made_run("planar_joint"), tmp_path / "planar"))
-
-
-def _edit_config(run: Path, **sections: object) -> None:
-    config = yaml.safe_load((run / "config.yaml").read_text())
-    config.update(sections)
-    (run / "config.yaml").write_text(yaml.safe_dump(config))
 
 
 def http_status(port: int, path: str, headers: dict[str, str]) -> int:
@@ -124,7 +113,7 @@ def test_an_absurd_speed_is_refused(planar, tmp_path, capsys, speed) -> None:
 
 def test_a_run_name_cannot_break_the_exported_page(planar, tmp_path) -> None:
     name = "<!--<script>x</script><b>&amp;\u2028"
-    _edit_config(planar, name=name)
+    edit_config(planar, name=name)
     out = tmp_path / "r.html"
     assert main(["export-html", str(planar), "-o", str(out)]) == 0
     page = out.read_text()
@@ -141,7 +130,7 @@ def test_a_mesh_that_cannot_be_loaded_is_named_and_left_out(planar, tmp_path, ca
     urdf = tmp_path / "meshy.urdf"
     urdf.write_text(text)
     config = yaml.safe_load((planar / "config.yaml").read_text())
-    _edit_config(planar, robot={**config["robot"], "source": str(urdf)})
+    edit_config(planar, robot={**config["robot"], "source": str(urdf)})
     out = tmp_path / "r.html"
     with caplog.at_level(logging.WARNING):
         assert main(["export-html", str(planar), "-o", str(out)]) == 0
