@@ -3,7 +3,7 @@
 OpenBLAS wakes its worker threads for the larger matrix products around a trial (the
 reference times the gain, the feedback signal) and they then busy-wait for more work while
 the trial runs, so a process burns up to twice the CPU time for the same wall time. The
-learning loop limits BLAS to one thread around each trial (`ilc_pin.blas`); updates keep
+learning loop limits BLAS to one thread around each trial (`ilc_pin.sim.blas`); updates keep
 every thread. This script times trial + norm-optimal update on Panda at N = 8000 (1 kHz,
 T = 8 s, configs/noilc/panda_circle_mismatch.yaml without noise), both ways, interleaved
 in the same run, and prints wall time, CPU time (all threads of the process) and their
@@ -25,8 +25,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ilc_pin import blas
-from ilc_pin.config import parse_config
+from ilc_pin.sim import blas
+from ilc_pin.config.sections import parse_config
 from ilc_pin.experiment import build_experiment
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -18,7 +18,7 @@ from pathlib import Path
 import yaml
 
 from ilc_pin.check import check
-from ilc_pin.config import load_config, parse_config
+from ilc_pin.config.sections import load_config, parse_config
 from ilc_pin.experiment import build_experiment
 
 ROOT = Path(__file__).resolve().parent.parent

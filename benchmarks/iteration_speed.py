@@ -3,7 +3,7 @@
 For the paper's 2-link arm (N = 100) and Panda at 1 kHz over 2 s (N = 2000), prints the
 time of one learning iteration and its ratio to 4 N bare `pin.aba` calls (the ABA work of
 one RK4 trial) timed in the same run on the same model, for both trial loops: the compiled
-one (`ilc_pin.fast`, built first if needed) and the Python reference loop. Target: ratio
+one (`ilc_pin.sim.fast`, built first if needed) and the Python reference loop. Target: ratio
 <= 2.0 on Panda. Also times `ilc-pin reproduce` of Example 1 (target: under 15 s).
 
     python benchmarks/iteration_speed.py [--repeats 5]
@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ilc_pin import build_experiment, fast, load_config
+from ilc_pin import build_experiment, load_config
+from ilc_pin.sim import fast
 
 ROOT = Path(__file__).resolve().parent.parent
 CASES = {"planar 2-link, N = 100": ROOT / "configs/paper/ex1b_law2b.yaml",

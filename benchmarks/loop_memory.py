@@ -3,7 +3,7 @@
 Runs the paper's 2-link arm (Example 1B, law 1 with operator a) with a long trial
 (default N = 32000: T = 160 s at dt = 5 ms) for a fixed number of iterations and prints the
 process's resident memory (RSS) after each trial, the growth from trial 1 to the last, the
-peak, and what `ilc_pin.budget` estimated before the run. Memory must not grow with the
+peak, and what `ilc_pin.store.budget` estimated before the run. Memory must not grow with the
 number of iterations: the loop keeps only the last trial (the rest is on disk).
 
     python benchmarks/loop_memory.py [--N 32000] [--iterations 20] [--config PATH]
@@ -19,7 +19,7 @@ from pathlib import Path
 import yaml
 
 from ilc_pin import build_experiment, parse_config
-from ilc_pin.budget import estimate_for
+from ilc_pin.store.budget import estimate_for
 
 ROOT = Path(__file__).resolve().parent.parent
 

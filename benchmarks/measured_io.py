@@ -25,10 +25,10 @@ import numpy as np
 import yaml
 
 from ilc_pin import build_experiment, parse_config
-from ilc_pin.alignment import align
-from ilc_pin.logwriters import write_bag, write_csv, write_npz
-from ilc_pin.measured import read_measured
-from ilc_pin.recording import record
+from ilc_pin.io.alignment import align
+from ilc_pin.io.logwriters import write_bag, write_csv, write_npz
+from ilc_pin.io.measured import read_measured
+from ilc_pin.io.recording import record
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "ur5_joint_circle.yaml"

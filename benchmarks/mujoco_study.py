@@ -26,7 +26,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from ilc_pin.config import Config, PlantCfg, UpdateCfg, load_config  # noqa: E402
+from ilc_pin.config.sections import Config, PlantCfg, UpdateCfg, load_config  # noqa: E402
 from ilc_pin.experiment import build_experiment  # noqa: E402
 
 CONFIGS = {"UR5, position channel": REPO / "configs/robot/ur5_mujoco_position.yaml",
@@ -42,12 +42,12 @@ TOLERANCE, MAX_UPDATES = 1e-6, 60
 
 def variant(cfg: Config, law: str, plant: str) -> Config:
     updates = list(cfg.learning.updates) if law == "norm-optimal" else [LAW_2B[cfg.robot.source]]
-    learning = cfg.learning.model_copy(update={"updates": updates})
-    stop = cfg.stop.model_copy(update={"tolerance": TOLERANCE, "max_iterations": MAX_UPDATES})
+    learning = cfg.learning.replace(update={"updates": updates})
+    stop = cfg.stop.replace(update={"tolerance": TOLERANCE, "max_iterations": MAX_UPDATES})
     change = {"learning": learning, "stop": stop}
     if plant == "Pinocchio, exact model":
         change["plant"] = PlantCfg()
-    return cfg.model_copy(update=change)
+    return cfg.replace(update=change)
 
 
 def run(cfg: Config, out: Path) -> dict:

@@ -31,10 +31,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from ilc_pin.config import Config, NormOptimalCfg, QFilterCfg, UpdateCfg, load_config  # noqa: E402
+from ilc_pin.config.sections import Config, NormOptimalCfg, QFilterCfg, UpdateCfg, load_config  # noqa: E402
 from ilc_pin.experiment import build_experiment  # noqa: E402
 from ilc_pin.learning.base import Update  # noqa: E402
-from ilc_pin.results import load_run  # noqa: E402
+from ilc_pin.store.results import load_run  # noqa: E402
 from ilc_pin.trial import Trial, tracking_cost  # noqa: E402
 
 CASES = {
@@ -76,9 +76,9 @@ def laws(cfg: Config) -> dict[str, tuple[list, QFilterCfg | None]]:
 
 
 def variant(cfg: Config, updates: list, q_filter: QFilterCfg | None, **stop) -> Config:
-    learning = cfg.learning.model_copy(update={"updates": updates, "q_filter": q_filter})
-    return cfg.model_copy(update={"learning": learning,
-                                  "stop": cfg.stop.model_copy(update=stop)})
+    learning = cfg.learning.replace(update={"updates": updates, "q_filter": q_filter})
+    return cfg.replace(update={"learning": learning,
+                                  "stop": cfg.stop.replace(update=stop)})
 
 
 def run(cfg: Config, out: Path) -> tuple[dict, list[float]]:
@@ -240,7 +240,7 @@ def r_sweep(out: Path) -> list[str]:
                  "panda_circle_mismatch.yaml"):
         cfg = load_config(REPO / "configs" / "noilc" / file)
         for R in (1e-5, 1e-6, 1e-7, 1e-8):
-            upd = cfg.learning.updates[0].model_copy(update={"R": R})
+            upd = cfg.learning.updates[0].replace(update={"R": R})
             summary, _ = run(variant(cfg, [upd], None, tolerance=1e-12, max_iterations=5),
                              out / f"sweep__{cfg.name}__{R:g}")
             J = summary["J"] + [None] * 6

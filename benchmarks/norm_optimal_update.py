@@ -3,7 +3,7 @@
 configs/noilc/panda_circle_mismatch.yaml without its measurement noise (ideal conditions,
 so the trial runs in the compiled loop). Times, interleaved in the same run: one trial
 (the baseline: what the update is compared with); `linearize: last_trial` (exact) by the
-compiled path (ilc_pin.fast.linearize: linearization + Riccati sweep) and by the Python
+compiled path (ilc_pin.sim.fast.linearize: linearization + Riccati sweep) and by the Python
 path (the reference), each split into linearization and Riccati sweep; `linearize:
 prediction`: its per-update cost (the affine sweep and forward pass on the precomputed
 gains, compiled and numpy reference) and its one-off precomputation when the update is
@@ -24,13 +24,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.experiment import MODEL_UPDATES, build_experiment
-from ilc_pin.fast import linearize as fast_linearize
+from ilc_pin.sim.fast import linearize as fast_linearize
 from ilc_pin.learning import linearization
 from ilc_pin.learning.norm_optimal import (NormOptimal, predicted_trial, riccati_apply,
-                                          riccati_apply_python, riccati_gains,
-                                          riccati_python, solve_riccati)
+                                           riccati_apply_python, riccati_gains, riccati_python,
+                                           solve_riccati)
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "noilc" / "panda_circle_mismatch.yaml"

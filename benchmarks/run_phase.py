@@ -66,7 +66,7 @@ def main() -> None:
         child(args.child, args.modules)
         return
     py, me = sys.executable, str(Path(__file__).resolve())
-    subprocess.run([py, "-m", "ilc_pin.fast"], check=True, stdout=subprocess.DEVNULL, env=ENV,
+    subprocess.run([py, "-m", "ilc_pin.sim.fast"], check=True, stdout=subprocess.DEVNULL, env=ENV,
                    cwd=ROOT)
     listed = subprocess.run([py, me, "--child", "list"], check=True, capture_output=True,
                             text=True, env=ENV, cwd=ROOT).stdout

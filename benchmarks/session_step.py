@@ -27,9 +27,9 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
-from ilc_pin.config import Config, load_config  # noqa: E402
-from ilc_pin.logwriters import write_csv  # noqa: E402
-from ilc_pin.session import Session  # noqa: E402
+from ilc_pin.config.sections import Config, load_config  # noqa: E402
+from ilc_pin.io.logwriters import write_csv  # noqa: E402
+from ilc_pin.session.session import Session  # noqa: E402
 from robot_loop import Robot  # noqa: E402
 
 
@@ -68,7 +68,7 @@ def step_times(cfg: Config, robot: Robot, repeats: int) -> dict[str, list[float]
             times["whole step"].append(time.perf_counter() - t0)
             assert res.command is not None
             # the parts, once more on the recorded trial
-            from ilc_pin.measured import read_measured
+            from ilc_pin.io.measured import read_measured
             t0 = time.perf_counter()
             lg = read_measured(csv, session.names)
             trial, _ = session.measured.trial(0, np.zeros_like(res.trial.u_ff), lg)

@@ -64,7 +64,7 @@ def main() -> None:
     py = sys.executable
     from ilc_pin.cli import COMMANDS
 
-    subprocess.run([py, "-m", "ilc_pin.fast"], check=True, stdout=subprocess.DEVNULL, env=ENV)
+    subprocess.run([py, "-m", "ilc_pin.sim.fast"], check=True, stdout=subprocess.DEVNULL, env=ENV)
     compile_package(py)
     tmp = Path(tempfile.mkdtemp())
     run = [py, "-m", "ilc_pin", "run", str(CONFIG), "--quiet", "--out"]

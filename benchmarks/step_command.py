@@ -30,7 +30,7 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
-from ilc_pin.logwriters import write_csv  # noqa: E402
+from ilc_pin.io.logwriters import write_csv  # noqa: E402
 from robot_loop import Robot  # noqa: E402
 
 BASELINE = [sys.executable, "-c", "import numpy, pinocchio"]

@@ -31,8 +31,8 @@ import numpy as np
 import yaml
 
 from ilc_pin import build_experiment, parse_config
-from ilc_pin.logwriters import write_bag, write_csv, write_npz
-from ilc_pin.recording import record
+from ilc_pin.io.logwriters import write_bag, write_csv, write_npz
+from ilc_pin.io.recording import record
 
 HERE = Path(__file__).resolve().parent
 EPOCH = 1_765_800_000.0  # log time of the first sample [s since 1970]: 2025-12-15 12:00 UTC

@@ -59,12 +59,12 @@ def parse(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ilc_pin.logwriters import write_bag, write_log
-    from ilc_pin.mujoco_model import compile_arm
-    from ilc_pin.mujoco_plant import MujocoSim, play_command
-    from ilc_pin.outputs import JointOutput
-    from ilc_pin.recording import record
-    from ilc_pin.robot import load_robot
+    from ilc_pin.io.logwriters import write_bag, write_log
+    from ilc_pin.sim.mujoco_model import compile_arm
+    from ilc_pin.sim.mujoco_plant import MujocoSim, play_command
+    from ilc_pin.model.outputs import JointOutput
+    from ilc_pin.io.recording import record
+    from ilc_pin.model.robot import load_robot
     from ilc_pin.trial import make_trial
 
     args = parse(argv)

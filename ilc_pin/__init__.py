@@ -15,32 +15,38 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from ._version import __version__
+from ilc_pin._version import __version__
 
 #: Public name -> the module (below ilc_pin) that defines it. A new public name goes here
 #: (and in the TYPE_CHECKING imports below), not in an import at the top.
 _EXPORTS = {
-    "Config": "config", "load_config": "config", "parse_config": "config",
+    "Config": "config.sections", "load_config": "config.sections",
+    "parse_config": "config.sections",
     "ConfigError": "errors", "IlcError": "errors", "LinearizationError": "errors",
     "MeasuredDataError": "errors", "ResultsError": "errors", "RobotError": "errors",
     "Experiment": "experiment", "build_experiment": "experiment",
-    "Command": "external", "run_external": "external",
-    "MeasuredLog": "measured", "read_measured": "measured",
-    "Run": "results", "load_run": "results",
-    "Robot": "robot", "known_robot_names": "robot", "load_robot": "robot",
+    "Command": "session.external", "run_external": "session.external",
+    "Session": "session.session",
+    "MeasuredLog": "io.measured", "read_measured": "io.measured",
+    "Run": "store.results", "load_run": "store.results",
+    "Robot": "model.robot", "known_robot_names": "model.registry", "load_robot": "model.robot",
     "Trial": "trial", "tracking_cost": "trial",
+    "run_config": "learn",
 }
 
 if TYPE_CHECKING:
-    from .config import Config, load_config, parse_config
-    from .errors import (ConfigError, IlcError, LinearizationError, MeasuredDataError,
-                         ResultsError, RobotError)
-    from .experiment import Experiment, build_experiment
-    from .external import Command, run_external
-    from .measured import MeasuredLog, read_measured
-    from .results import Run, load_run
-    from .robot import Robot, known_robot_names, load_robot
-    from .trial import Trial, tracking_cost
+    from ilc_pin.config.sections import Config, load_config, parse_config
+    from ilc_pin.errors import (ConfigError, IlcError, LinearizationError, MeasuredDataError,
+                                ResultsError, RobotError)
+    from ilc_pin.experiment import Experiment, build_experiment
+    from ilc_pin.session.external import Command, run_external
+    from ilc_pin.io.measured import MeasuredLog, read_measured
+    from ilc_pin.store.results import Run, load_run
+    from ilc_pin.model.registry import known_robot_names
+    from ilc_pin.model.robot import Robot, load_robot
+    from ilc_pin.learn import run_config
+    from ilc_pin.session.session import Session
+    from ilc_pin.trial import Trial, tracking_cost
 
 
 def __getattr__(name: str) -> Any:

@@ -1,5 +1,5 @@
 import sys
 
-from .cli import entry
+from ilc_pin.cli import entry
 
 sys.exit(entry())

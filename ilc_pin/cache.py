@@ -1,4 +1,4 @@
-"""The per-user cache folder: compiled fast paths (`ilc_pin.fast`) and the stamps of URDF
+"""The per-user cache folder: compiled fast paths (`ilc_pin.sim.fast`) and the stamps of URDF
 files already validated (`robot.validate_urdf`). Everything in it can be deleted at any
 time; it is rebuilt on demand.
 """

@@ -37,13 +37,13 @@ from typing import Callable
 
 import numpy as np
 
-from .experiment import Experiment
-from .learning.base import Update
-from .learning.laws import LawUpdate
-from .learning.linearization import Linearization, Linearizer
-from .learning.norm_optimal import NormOptimal, riccati_apply, solve_riccati
-from .outputs import JointOutput
-from .trial import Trial, tracking_cost
+from ilc_pin.experiment import Experiment
+from ilc_pin.learning.base import Update
+from ilc_pin.learning.laws import LawUpdate
+from ilc_pin.learning.linearization import Linearization, Linearizer
+from ilc_pin.learning.norm_optimal import NormOptimal, riccati_apply, solve_riccati
+from ilc_pin.model.outputs import JointOutput
+from ilc_pin.trial import Trial, tracking_cost
 
 #: Lifted matrices larger than this (N nv) are not formed by default.
 MAX_LIFTED = 3000

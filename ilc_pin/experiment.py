@@ -13,66 +13,31 @@ from typing import Any
 
 import numpy as np
 
-from . import gains, placement
-from .channel import (Channel, check_channel, gravity_removed, learner_servo, plant_servo,
-                      without_gravity)
-from .conditions import build_conditions
-from .config import (Config, Gain, NormOptimalCfg, RedundancyCfg, RobotCfg,
-                     SecondOrderServoCfg, UpdateCfg)
-from .errors import ConfigError, LinearizationError, RobotError
-from .feedback import PD, Feedback, NoFeedback, TaskPD, VelocityDamping
-from .learning import (ConstantGain, LawUpdate, LearnerModel, Pseudoinverse,
-                       SteepestDescent)
-from .learning.base import Update
-from .learning.laws import Law1, Law2
-from .learning.norm_optimal import NormOptimal, predicted_trial
-from .learning.qfilter import QFilter
-from .linearization_cache import LinearizationCache, cache_key
-from .loop import LearningLoop, Phase, StopRule
-from .outputs import AngleOutput, JointOutput, OutputMap
-from .placement import Placement
-from .plant import KinematicPlant, Plant, TorquePlant
-from .reference import Circle, Cosine, RampStep, Reference
-from .robot import InertiaOverride, Payload, Robot, load_robot
-from .trial import Trial, TrialRunner
+from ilc_pin.model import gains, placement
+from ilc_pin.model.build import build_robot, u_limit
+from ilc_pin.model.gains import gain_matrix, vector
+from ilc_pin.sim.channel import (Channel, check_channel, gravity_removed, learner_servo,
+                                 plant_servo, without_gravity)
+from ilc_pin.sim.conditions import build_conditions
+from ilc_pin.config.sections import (Config, Gain, NormOptimalCfg, RedundancyCfg, SecondOrderServoCfg, UpdateCfg)
+from ilc_pin.errors import ConfigError, LinearizationError
+from ilc_pin.sim.feedback import PD, Feedback, NoFeedback, TaskPD, VelocityDamping
+from ilc_pin.learning import ConstantGain, LawUpdate, LearnerModel, Pseudoinverse, SteepestDescent
+from ilc_pin.learning.base import Update
+from ilc_pin.learning.laws import Law1, Law2
+from ilc_pin.learning.norm_optimal import NormOptimal, predicted_trial
+from ilc_pin.learning.qfilter import QFilter
+from ilc_pin.store.linearization_cache import LinearizationCache, cache_key
+from ilc_pin.loop import LearningLoop, Phase, StopRule
+from ilc_pin.model.outputs import AngleOutput, JointOutput, OutputMap
+from ilc_pin.model.placement import Placement
+from ilc_pin.sim.plant import KinematicPlant, Plant, TorquePlant
+from ilc_pin.model.reference import Circle, Cosine, RampStep, Reference
+from ilc_pin.model.robot import Robot
+from ilc_pin.trial import Trial
+from ilc_pin.sim.rollout import TrialRunner
 
 log = logging.getLogger(__name__)
-
-
-def gain_matrix(value: Gain, rows: int, cols: int, path: str) -> np.ndarray:
-    """A scalar (times identity), a vector (diagonal) or a full matrix, shape (rows, cols)."""
-    a = np.asarray(value, dtype=float)
-    if a.ndim == 0 and rows == cols:
-        return float(a) * np.eye(rows)
-    if a.ndim == 1 and len(a) == rows == cols:
-        return np.diag(a)
-    if a.ndim == 2 and a.shape == (rows, cols):
-        return a
-    expected = f"a {rows}x{cols} matrix" + (
-        f", {rows} diagonal values or one number" if rows == cols else "")
-    raise ConfigError(f"'{path}': expected {expected}, got shape {a.shape} ({value!r})")
-
-
-def vector(value: list[float] | None, n: int, path: str) -> np.ndarray:
-    a = np.asarray(value, dtype=float)
-    if a.shape != (n,):
-        raise ConfigError(f"'{path}': expected {n} values, got {len(a) if a.ndim else 1} "
-                          f"({value!r})")
-    return a
-
-
-def build_robot(cfg: RobotCfg, path: str = "robot") -> Robot:
-    """A fresh Robot (own pin.Model) from a robot section at config path `path`."""
-    try:
-        return load_robot(
-            cfg.source, gravity=cfg.gravity, locked_joints=cfg.locked_joints,
-            inertia_overrides=[InertiaOverride(i.link, i.scale, i.mass) for i in cfg.inertia],
-            payloads=[Payload(p.frame, p.mass, p.offset) for p in cfg.payloads],
-            damping=cfg.damping, active_joints=cfg.active_joints)
-    except RobotError as exc:
-        if exc.field is None:
-            raise
-        raise ConfigError(f"'{path}.{exc.field}': {exc}") from None
 
 
 @dataclass
@@ -101,7 +66,7 @@ def build_output(cfg: Config, robot: Robot, theta0: np.ndarray | None = None) ->
         if not robot.euclidean:
             return AngleOutput(robot, np.zeros(robot.nv) if theta0 is None else theta0)
         return JointOutput(robot.nv)
-    from .task import build_task_output  # task space lives in its own module
+    from ilc_pin.model.task import build_task_output  # task space lives in its own module
 
     return build_task_output(cfg, robot)
 
@@ -136,7 +101,7 @@ def build_feedback(cfg: Config, nv: int, output: OutputMap, q0: np.ndarray,
     if fb.type == "none":
         return NoFeedback(nv)
     if "auto" in (fb.Kp, fb.Kv, fb.Kd, fb.Kn):
-        fb = fb.model_copy(update=_auto_gains(cfg, robot, output, q0, r))
+        fb = fb.replace(update=_auto_gains(cfg, robot, output, q0, r))
     if fb.type == "task_pd":
         if cfg.output.type != "task":
             raise ConfigError("feedback type 'task_pd' needs a task-space output "
@@ -192,7 +157,7 @@ def _auto_weights(cfg: Config, learner: LearnerModel, q0: np.ndarray,
     Q = gains.norm_optimal_Q(m, w) if u.Q == "auto" else None
     if u.R != "auto":
         return Q, None
-    from .learning.linearization import Linearizer
+    from ilc_pin.learning.linearization import Linearizer
 
     robot = learner.robot
     u0 = np.zeros(nv) if robot is None else robot.n(q0, np.zeros(nv))
@@ -284,8 +249,8 @@ def build_q_filter(cfg: Config) -> QFilter | None:
 
 def build_redundancy(r: RedundancyCfg, path: str, learner: LearnerModel) -> Update:
     """The gradient-projection term of eq. 16 (task-space outputs of redundant arms only)."""
-    from .learning.redundancy import GradientProjection, build_criterion
-    from .task import TaskOutput
+    from ilc_pin.learning.redundancy import GradientProjection, build_criterion
+    from ilc_pin.model.task import TaskOutput
 
     output = learner.output
     if not isinstance(output, TaskOutput):
@@ -371,21 +336,10 @@ def learner_robot(cfg: Config, robot: Robot) -> Robot | None:
     return robot
 
 
-def u_limit(cfg: Config, robot: Robot) -> np.ndarray | None:
-    if cfg.saturation is None:
-        return None
-    lim = cfg.saturation.limit
-    if lim == "urdf":
-        return robot.limits.tau_max
-    if isinstance(lim, list):
-        return vector(lim, robot.nv, "saturation.limit")
-    return np.full(robot.nv, float(lim))
-
-
 def initial_u_ff(cfg: Config, N: int, nv: int) -> np.ndarray | None:
     if cfg.learning.initial_u_ff is None:
         return None
-    from .npy import read_numeric_npy
+    from ilc_pin.io.npy import read_numeric_npy
 
     return read_numeric_npy(Path(cfg.learning.initial_u_ff), (N, nv), "learning.initial_u_ff")
 
@@ -407,7 +361,7 @@ def build_experiment(cfg: Config, cache: LinearizationCache | None = None) -> Ex
     t = np.arange(cfg.time.N + 1) * cfg.time.dt
     r = reference.sample(t)
     if cfg.output.type == "task":
-        from .task import check_workspace
+        from ilc_pin.model.task import check_workspace
 
         check_workspace(output, r)  # type: ignore[arg-type]
         output.set_start(q0)  # type: ignore[attr-defined]
@@ -436,7 +390,7 @@ def build_experiment(cfg: Config, cache: LinearizationCache | None = None) -> Ex
                          t, r, q0, v0, limit, cfg.stop.state_limit, conditions,
                          input_gain=true_servo.P if true_servo else None)
     if cfg.plant.type == "mujoco":  # MuJoCo plays the trials; `plant` is its Pinocchio twin
-        from .mujoco_plant import build_mujoco_runner
+        from ilc_pin.sim.mujoco_plant import build_mujoco_runner
 
         runner = build_mujoco_runner(cfg, runner)  # type: ignore[assignment]
     s = cfg.stop
@@ -494,7 +448,7 @@ def place(cfg: Config, robot: Robot) -> Placement | None:
             raise ConfigError("'reference': a robot_circle in joint space needs two joints; "
                               f"'{robot.name}' has {robot.nv}")
         return placement.joint_circle(robot, ref.fraction)
-    from .task import task_frame_and_axes
+    from ilc_pin.model.task import task_frame_and_axes
 
     frame, axes = task_frame_and_axes(cfg, robot)
     if len(axes) < 2:

@@ -6,16 +6,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Sequence
 
-from .loop import Progress
+from ilc_pin.loop import Progress
 
 if TYPE_CHECKING:
-    from .config import Config
+    from ilc_pin.config.sections import Config
 
 
 def default_out_dir(name: str) -> Path:
     """Where a run of config `name` goes when no folder is given: runs/<name> (a config's
     name is a plain file name, checked by `config.check_name`)."""
-    from .config import check_name
+    from ilc_pin.config.sections import check_name
 
     return Path("runs") / check_name(name)
 
@@ -38,11 +38,12 @@ def run_config(config_path: "str | Path | Config", out: str | Path | None = None
     When trial 0 diverges, the returned summary also says whether the plant alone is
     unstable at dt ("plant_alone_unstable", not written to disk).
     """
-    from . import budget, results
-    from .config import Config, load_config
-    from .errors import ConfigError
-    from .experiment import build_experiment, build_robot
-    from .lock import folder_lock
+    from ilc_pin.store import budget, results
+    from ilc_pin.config.sections import Config, load_config
+    from ilc_pin.errors import ConfigError
+    from ilc_pin.experiment import build_experiment
+    from ilc_pin.model.build import build_robot
+    from ilc_pin.store.lock import folder_lock
 
     if resume and restart:
         raise ConfigError("--resume continues the run in a folder and --restart deletes it: "
@@ -70,13 +71,13 @@ def run_config(config_path: "str | Path | Config", out: str | Path | None = None
             if on_start and removed:
                 on_start(f"restart: removed the earlier run in {out_dir} ({removed} files)")
         if cfg.plant.type == "external":  # every trial through the session of `ilc-pin step`
-            from .external import run_external
+            from ilc_pin.session.external import run_external
 
             return run_external(cfg, out_dir, resume, on_trial), out_dir
         summary = experiment.loop.run(out_dir, cfg.resolved(), resume=resume,
                                       on_trial=on_trial, on_resume=resuming)
     if summary["stop_reason"] == "diverged" and summary["iterations"] == 0:
-        from .gains import plant_alone_unstable
+        from ilc_pin.model.gains import plant_alone_unstable
 
         summary = {**summary, "plant_alone_unstable": plant_alone_unstable(
             experiment.plant, experiment.runner.q0)}

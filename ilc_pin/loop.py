@@ -15,19 +15,30 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
-from . import blas, results
-from .errors import LinearizationError, ResultsError
-from .learning.base import Update
-from .lock import folder_lock
-from .source import TrialSource
-from .trial import Trial, TrialRunner
-from .writer import Writer
+from ilc_pin.sim import blas
+from ilc_pin.store import results
+from ilc_pin.errors import LinearizationError, ResultsError
+from ilc_pin.learning.base import Update
+from ilc_pin.store.lock import folder_lock
+from ilc_pin.trial import Trial
+from ilc_pin.sim.rollout import TrialRunner
+from ilc_pin.store.writer import Writer
 
 log = logging.getLogger(__name__)
+
+@runtime_checkable
+class TrialSource(Protocol):
+    """Plays the command of trial `index` (learned signal u_ff, shape (N, nv)) and returns
+    its record."""
+
+    def run(self, index: int, u_ff: np.ndarray, phase: str = "tracking") -> Trial:
+        ...
+
+
 
 STOP_REASONS = ("converged", "max_iterations", "diverged", "no_improvement", "singular",
                 "linearization_failed", "numerical_failure", "robot_failed", "refused")
@@ -85,7 +96,7 @@ class LearningLoop:
     """Everything needed to learn: the trial runner, the phases, the stop rule, and an
     optional Q-filter applied to each updated feedforward (`learning/qfilter.py`).
 
-    source: where trials come from (`source.TrialSource`; default the simulated
+    source: where trials come from (`TrialSource` above; default the simulated
     `runner`). `run` is: repeat {source.run -> write -> decide -> next_input}; a learning
     session (`session.py`) calls the same `decide`, `next_input` and `summary` on trials
     recorded from measured logs, so every trial source shares one learner. `decide` and
@@ -149,7 +160,7 @@ class LearningLoop:
                         break
                     except np.linalg.LinAlgError as exc:  # e.g. Q = 1e308: also an outcome
                         log.warning("stopping after trial %d: the learning update failed "
-                                    "numerically: %s", len(trials) - 1, exc)
+                                    "numerically: %s", len(records) - 1, exc)
                         reason = "numerical_failure"
                         detail = (f"the learning update failed numerically ({exc}); use "
                                   "smaller weights or gains, or more damping")

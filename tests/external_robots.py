@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ilc_pin.config import load_config
+from ilc_pin.config.sections import load_config
 from ilc_pin.experiment import build_experiment
-from ilc_pin.logwriters import write_log
-from ilc_pin.recording import record
+from ilc_pin.io.logwriters import write_log
+from ilc_pin.io.recording import record
 
 
 class SimRobot:

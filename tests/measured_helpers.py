@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.experiment import build_experiment
 from ilc_pin.trial import Trial
 

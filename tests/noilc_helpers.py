@@ -10,13 +10,14 @@ from typing import Any
 import numpy as np
 import yaml
 
-from ilc_pin.config import Config, parse_config
-from ilc_pin.feedback import PD
+from ilc_pin.config.sections import Config, parse_config
+from ilc_pin.sim.feedback import PD
 from ilc_pin.learning.base import LearnerModel
-from ilc_pin.outputs import OutputMap
-from ilc_pin.plant import TorquePlant
-from ilc_pin.robot import Robot, load_robot
-from ilc_pin.trial import Trial, TrialRunner
+from ilc_pin.model.outputs import OutputMap
+from ilc_pin.sim.plant import TorquePlant
+from ilc_pin.model.robot import Robot, load_robot
+from ilc_pin.trial import Trial
+from ilc_pin.sim.rollout import TrialRunner
 
 REPO = Path(__file__).resolve().parent.parent
 PAPER = REPO / "configs" / "paper"

@@ -15,8 +15,9 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ilc_pin.config import parse_config
-from ilc_pin.experiment import build_experiment, build_robot
+from ilc_pin.config.sections import parse_config
+from ilc_pin.experiment import build_experiment
+from ilc_pin.model.build import build_robot
 
 INERTIA_SCALE = 1.2
 SERVO_SCALE = 0.8
@@ -58,7 +59,7 @@ class Robot:
         self.trials = 0
 
     def play(self, command_file: Path, **record_options: Any):
-        from ilc_pin.recording import record
+        from ilc_pin.io.recording import record
 
         ex = self.experiment
         with np.load(command_file) as z:

@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicHermiteSpline
 
-from ilc_pin.alignment import align
-from ilc_pin.config import DifferentiatorCfg, MeasurementCfg
+from ilc_pin.io.alignment import align
+from ilc_pin.config.sections import DifferentiatorCfg, MeasurementCfg
 from ilc_pin.errors import MeasuredDataError
-from ilc_pin.measured import MeasuredLog
-from ilc_pin.recording import record
+from ilc_pin.io.measured import MeasuredLog
+from ilc_pin.io.recording import record
 from measured_helpers import NAMES, planar_trial
 
 DT = 0.001

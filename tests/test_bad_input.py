@@ -13,7 +13,7 @@ import yaml
 
 from conftest import paper_config
 from ilc_pin.cli import main
-from ilc_pin.config import load_config, parse_config
+from ilc_pin.config.sections import load_config, parse_config
 from ilc_pin.errors import ConfigError
 from ilc_pin.experiment import build_experiment
 

@@ -7,10 +7,10 @@ import pytest
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from conftest import paper_config
-from ilc_pin import blas
-from ilc_pin.config import parse_config
+from ilc_pin.sim import blas
+from ilc_pin.config.sections import parse_config
 from ilc_pin.experiment import build_experiment
-from ilc_pin.trial import TrialRunner
+from ilc_pin.sim.rollout import TrialRunner
 
 
 def blas_threads() -> list[int]:

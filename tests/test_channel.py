@@ -12,7 +12,7 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.errors import ConfigError
 from ilc_pin.experiment import build_experiment
 from ilc_pin.learning.linearization import Linearizer

@@ -13,11 +13,11 @@ from conftest import ROOT
 from ilc_pin.check import (check, iteration_matrix, reference_states, reference_trial,
                            spectral_radius)
 from ilc_pin.cli import main
-from ilc_pin.config import load_config
+from ilc_pin.config.sections import load_config
 from ilc_pin.experiment import build_experiment
 from ilc_pin.learning.linearization import Linearizer
-from ilc_pin.reference import Circle
-from ilc_pin.robot import load_robot
+from ilc_pin.model.reference import Circle
+from ilc_pin.model.robot import load_robot
 
 LEARNING = ["ex1a_law1a", "ex1b_law1a", "ex1b_law1a_const_inertia", "ex1b_law1a_law2b",
             "ex1b_law2a", "ex1b_law2b", "ex1b_law2c", "ex1c_step_law2b"]

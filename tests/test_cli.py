@@ -106,7 +106,7 @@ def test_debug_shows_the_traceback(tmp_path) -> None:
 
 
 def test_an_unknown_frame_lists_the_frames(tmp_path) -> None:
-    from ilc_pin.robot import load_robot
+    from ilc_pin.model.robot import load_robot
     from ilc_pin.errors import RobotError
 
     with pytest.raises(RobotError, match="frames: .*tool0"):

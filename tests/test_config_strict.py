@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from conftest import PAPER, paper_config
-from ilc_pin.config import load_config, parse_config
+from ilc_pin.config.sections import load_config, parse_config
 from ilc_pin.errors import ConfigError
 from ilc_pin.experiment import build_experiment
 

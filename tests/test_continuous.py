@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.errors import ConfigError
 from ilc_pin.experiment import build_experiment
 from ilc_pin.learning.linearization import Linearizer
 from ilc_pin.loop import LearningLoop
-from ilc_pin.robot import load_robot
+from ilc_pin.model.robot import load_robot
 
 START = [0.3, 3.14, 3.14, -0.2, 3.14, 0.1]  # joints 2, 3, 5 are limited to about (0.3 .. 0.8, 5.5 .. 6) rad
 

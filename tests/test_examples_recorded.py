@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from ilc_pin import load_config
-from ilc_pin.alignment import align
-from ilc_pin.experiment import build_experiment, build_robot
-from ilc_pin.measured import read_measured
+from ilc_pin.io.alignment import align
+from ilc_pin.experiment import build_experiment
+from ilc_pin.model.build import build_robot
+from ilc_pin.io.measured import read_measured
 from measured_helpers import ROOT
 
 EXAMPLES = ROOT / "examples" / "recorded"
@@ -57,7 +58,7 @@ def test_the_script_makes_these_examples_and_their_delay_is_recovered(tmp_path, 
         assert np.abs(read_measured(tmp_path / name, csv_log.joint_names).q - csv_log.q).max() \
             < 1e-9
     cfg = load_config(CONFIG)
-    cfg = cfg.model_copy(update={"initial_state": cfg.initial_state.model_copy(
+    cfg = cfg.replace(update={"initial_state": cfg.initial_state.replace(
         update={"velocity": "at_rest"})})  # as the script starts it
     ex = build_experiment(cfg)
     trial = ex.runner.run(0, np.zeros((cfg.time.N, ex.robot.nv)))

@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from ilc_pin.cli import main
-from ilc_pin.results import load_run
+from ilc_pin.store.results import load_run
 
 ROOT = Path(__file__).resolve().parent.parent
 TESTS = Path(__file__).resolve().parent
@@ -142,7 +142,7 @@ def program(tmp_path: Path, code: str, timeout: float = 60.0, **extra: Any) -> d
 
 #: A robot program that plays the command on the true arm (SimRobot) and writes the CSV.
 PLAYER = ("import sys; sys.path.insert(0, {tests!r}); from external_robots import SimRobot; "
-          "from ilc_pin.external import Command; from ilc_pin.logwriters import write_log; "
+          "from ilc_pin.session.external import Command; from ilc_pin.io.logwriters import write_log; "
           "c = Command.load(sys.argv[1]); "
           "write_log(sys.argv[2], SimRobot({true!r}).play(c))")
 

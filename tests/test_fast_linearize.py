@@ -1,4 +1,4 @@
-"""The compiled norm-optimal update (ilc_pin.fast.linearize) reproduces the Python path,
+"""The compiled norm-optimal update (ilc_pin.sim.fast.linearize) reproduces the Python path,
 the reference: the closed-loop linearization and the Riccati update to 1e-9.
 
 Skipped, with a message, only where no C++ compiler exists; where one does, a failing build
@@ -14,13 +14,13 @@ import numpy as np
 import pytest
 
 from noilc_helpers import PlanarTaskOutput, closed_loop, planar
-from ilc_pin.fast import linearize as fast_linearize
+from ilc_pin.sim.fast import linearize as fast_linearize
 from ilc_pin.learning.linearization import Linearizer
 from ilc_pin.learning.norm_optimal import (NormOptimal, riccati_apply, riccati_apply_python,
-                                           riccati_gains, riccati_gains_python,
-                                           riccati_python, solve_riccati)
-from ilc_pin.outputs import JointOutput
-from ilc_pin.robot import load_robot
+                                           riccati_gains, riccati_gains_python, riccati_python,
+                                           solve_riccati)
+from ilc_pin.model.outputs import JointOutput
+from ilc_pin.model.robot import load_robot
 
 DT = 0.005
 TOL = 1e-9  # relative to the largest entry

@@ -1,4 +1,4 @@
-"""The compiled trial loop (ilc_pin.fast) reproduces the Python loop, the reference.
+"""The compiled trial loop (ilc_pin.sim.fast) reproduces the Python loop, the reference.
 
 Skipped, with a message, only where no C++ compiler exists; where one does, a failing build
 fails these tests.
@@ -16,13 +16,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ilc_pin import build_experiment, fast, load_config, load_robot
-from ilc_pin.fast.build import build_key, find_toolchain
-from ilc_pin.feedback import PD, Feedback, NoFeedback, VelocityDamping
-from ilc_pin.outputs import JointOutput
-from ilc_pin.plant import TorquePlant
-from ilc_pin.robot import Robot
-from ilc_pin.trial import CHECK_EVERY, Trial, TrialRunner
+from ilc_pin import build_experiment, load_config, load_robot
+from ilc_pin.sim import fast
+from ilc_pin.sim.fast.build import build_key, find_toolchain
+from ilc_pin.sim.feedback import PD, Feedback, NoFeedback, VelocityDamping
+from ilc_pin.model.outputs import JointOutput
+from ilc_pin.sim.plant import TorquePlant
+from ilc_pin.model.robot import Robot
+from ilc_pin.sim.rollout import CHECK_EVERY, TrialRunner
+from ilc_pin.trial import Trial
 
 RTOL = 1e-10
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
@@ -212,7 +214,7 @@ def test_a_missing_compiler_is_logged_once_and_trials_use_the_python_loop(
     monkeypatch.setattr(fast, "_module", None)
     monkeypatch.setattr(fast, "_failure", None)
     runner = make_runner(planar, NoFeedback(2), N=20, dt=0.005)
-    with caplog.at_level(logging.WARNING, logger="ilc_pin.fast"):
+    with caplog.at_level(logging.WARNING, logger="ilc_pin.sim.fast"):
         assert not fast.available()
         trial = runner.run(0, np.zeros((20, 2)))
         assert not fast.available()

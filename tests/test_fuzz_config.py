@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from conftest import PAPER
 from text_edits import edited_text
 from ilc_pin.cli import main
-from ilc_pin.config import load_config
+from ilc_pin.config.sections import load_config
 from ilc_pin.errors import IlcError
 from ilc_pin.experiment import build_experiment
 

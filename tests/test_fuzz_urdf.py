@@ -14,8 +14,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ilc_pin.errors import IlcError
-from ilc_pin.registry import ROBOTS_DIR
-from ilc_pin.robot import load_robot
+from ilc_pin.model.registry import ROBOTS_DIR
+from ilc_pin.model.robot import load_robot
 
 SOURCE = (ROBOTS_DIR / "planar_2link.urdf").read_text()
 EXAMPLES = int(os.environ.get("ILC_FUZZ_EXAMPLES", "150"))

@@ -7,12 +7,12 @@ import logging
 import numpy as np
 import pytest
 
-from ilc_pin import gains
-from ilc_pin.config import parse_config
+from ilc_pin.model import gains
+from ilc_pin.config.sections import parse_config
 from ilc_pin.errors import ConfigError
 from ilc_pin.experiment import build_experiment
-from ilc_pin.plant import TorquePlant
-from ilc_pin.robot import load_robot
+from ilc_pin.sim.plant import TorquePlant
+from ilc_pin.model.robot import load_robot
 
 ARMS = {"kinova": [0.3, 3.14, 3.14, -0.2, 3.14, 0.1], "xarm7": [0.0, 0.3, 0.0, 1.0, 0.0, 0.7, 0.0],
         "tiago_arm": [0.3, 0.3, -1.0, 1.5, 0.0, 0.5, 0.0], "ur10": [0.0, -1.2, 1.4, -1.2, -1.57, 0.0],

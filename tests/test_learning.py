@@ -8,10 +8,9 @@ import numpy as np
 import pytest
 
 from conftest import paper_config
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.experiment import build_experiment
-from ilc_pin.learning import (ConstantGain, Law1, Law2, LawUpdate, Pseudoinverse,
-                              SteepestDescent)
+from ilc_pin.learning import ConstantGain, Law1, Law2, LawUpdate, Pseudoinverse, SteepestDescent
 from ilc_pin.learning.operators import damped_pinv
 
 L_PAPER = np.array([[500.0, 0, 50, 0], [0, 500, 0, 50]])

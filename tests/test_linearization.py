@@ -8,12 +8,12 @@ import pytest
 
 from noilc_helpers import PlanarTaskOutput, closed_loop, planar
 from ilc_pin.errors import LinearizationError
-from ilc_pin.feedback import PD, NoFeedback, VelocityDamping
+from ilc_pin.sim.feedback import PD, NoFeedback, VelocityDamping
 from ilc_pin.learning.base import LearnerModel
 from ilc_pin.learning.linearization import Linearizer, feedback_gains
-from ilc_pin.outputs import JointOutput
-from ilc_pin.plant import TorquePlant
-from ilc_pin.robot import load_robot
+from ilc_pin.model.outputs import JointOutput
+from ilc_pin.sim.plant import TorquePlant
+from ilc_pin.model.robot import load_robot
 
 DT = 0.005
 EPS = 1e-6  # central-difference step: truncation ~1e-12, rounding ~1e-10

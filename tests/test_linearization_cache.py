@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.experiment import MODEL_UPDATES, build_experiment
 from ilc_pin.learning.linearization import Linearizer
 from ilc_pin.learning.norm_optimal import NormOptimal, predicted_trial
-from ilc_pin.linearization_cache import LinearizationCache
-from ilc_pin.logwriters import write_csv
-from ilc_pin.session import Session
+from ilc_pin.store.linearization_cache import LinearizationCache
+from ilc_pin.io.logwriters import write_csv
+from ilc_pin.session.session import Session
 from robot_loop import Robot
 
 CONFIG = Path(__file__).resolve().parent.parent / "configs" / "robot" / "ur5_position_circle.yaml"
@@ -85,7 +85,7 @@ def test_a_damaged_file_is_recomputed_and_rewritten(tmp_path, caplog):
     good = path.read_bytes()
     for damage in (good[: len(good) // 2], b"not an npz file"):
         path.write_bytes(damage)
-        with caplog.at_level(logging.WARNING, logger="ilc_pin.linearization_cache"):
+        with caplog.at_level(logging.WARNING, logger="ilc_pin.store.linearization_cache"):
             again = Session(config(), tmp_path / "s")
         assert "unusable" in caplog.text and "recomputing" in caplog.text
         caplog.clear()

@@ -15,11 +15,11 @@ import yaml
 
 from conftest import PAPER, ROOT, paper_config
 from ilc_pin.errors import ResultsError
-from ilc_pin.lock import folder_lock
+from ilc_pin.store.lock import folder_lock
 
 HOLD = textwrap.dedent("""
     import sys, time
-    from ilc_pin.lock import folder_lock
+    from ilc_pin.store.lock import folder_lock
     with folder_lock(sys.argv[1], "test holder"):
         print("locked", flush=True)
         time.sleep(60)

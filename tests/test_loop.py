@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from conftest import paper_config
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.errors import ResultsError
 from ilc_pin.experiment import build_experiment
 from ilc_pin.loop import Progress
-from ilc_pin.results import TRIAL_FIELDS, load_run
+from ilc_pin.store.results import TRIAL_FIELDS, load_run
 
 
 def run(data, out, resume=False, on_trial=None):

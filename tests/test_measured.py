@@ -15,9 +15,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ilc_pin.errors import IlcError, MeasuredDataError
-from ilc_pin.logwriters import write_bag, write_csv, write_log, write_npz
-from ilc_pin.measured import MeasuredLog, file_digest, read_measured
-from ilc_pin.recording import record
+from ilc_pin.io.logwriters import write_bag, write_csv, write_log, write_npz
+from ilc_pin.io.measured import MeasuredLog, file_digest, read_measured
+from ilc_pin.io.recording import record
 from measured_helpers import NAMES, ROOT, planar_trial
 
 EPOCH = 1_765_800_000.0  # log times as a ROS clock gives them
@@ -238,7 +238,7 @@ def test_an_unknown_file_type_lists_the_supported_ones(tmp_path):
 def test_without_rosbags_a_bag_is_an_error_naming_the_extra(log, tmp_path):
     path = write_bag(tmp_path / "t.bag", log)
     code = ("import sys; sys.modules['rosbags'] = None\n"
-            "from ilc_pin.measured import read_measured\n"
+            "from ilc_pin.io.measured import read_measured\n"
             "from ilc_pin.errors import MeasuredDataError\n"
             f"try: read_measured({str(path)!r}, {NAMES!r})\n"
             "except MeasuredDataError as e: print(e)\n")
@@ -249,7 +249,7 @@ def test_without_rosbags_a_bag_is_an_error_naming_the_extra(log, tmp_path):
 
 def test_reading_csv_and_npz_does_not_import_rosbags(log, tmp_path):
     path = write_csv(tmp_path / "t.csv", log)
-    code = ("import sys; from ilc_pin.measured import read_measured\n"
+    code = ("import sys; from ilc_pin.io.measured import read_measured\n"
             f"read_measured({str(path)!r}, {NAMES!r}); print('rosbags' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT, check=True)

@@ -13,16 +13,16 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.errors import ConfigError
 from ilc_pin.experiment import build_experiment
-from ilc_pin.feedback import NoFeedback
-from ilc_pin.mujoco_model import compile_arm, urdf_for_mujoco
-from ilc_pin.mujoco_plant import MujocoSim, MujocoTrialRunner
-from ilc_pin.outputs import JointOutput
-from ilc_pin.plant import TorquePlant
-from ilc_pin.robot import InertiaOverride, Payload, load_robot
-from ilc_pin.trial import TrialRunner
+from ilc_pin.sim.feedback import NoFeedback
+from ilc_pin.sim.mujoco_model import compile_arm, urdf_for_mujoco
+from ilc_pin.sim.mujoco_plant import MujocoSim, MujocoTrialRunner
+from ilc_pin.model.outputs import JointOutput
+from ilc_pin.sim.plant import TorquePlant
+from ilc_pin.model.robot import InertiaOverride, Payload, load_robot
+from ilc_pin.sim.rollout import TrialRunner
 
 pytest.importorskip("mujoco")
 

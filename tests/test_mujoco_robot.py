@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ilc_pin.config import load_config
+from ilc_pin.config.sections import load_config
 from ilc_pin.experiment import build_experiment
-from ilc_pin.measured import read_measured
-from ilc_pin.session import Session
+from ilc_pin.io.measured import read_measured
+from ilc_pin.session.session import Session
 
 pytest.importorskip("mujoco")
 
@@ -114,7 +114,7 @@ def test_the_mujoco_robot_configs_are_the_robots_the_issue_describes() -> None:
 @pytest.mark.parametrize("path", [UR5, PANDA], ids=["ur5_position", "panda_torque"])
 def test_norm_optimal_learns_the_mujoco_robot_within_5_trials(path, tmp_path) -> None:
     cfg = load_config(path)
-    cfg = cfg.model_copy(update={"stop": cfg.stop.model_copy(update={"max_iterations": 5})})
+    cfg = cfg.replace(update={"stop": cfg.stop.replace(update={"max_iterations": 5})})
     summary = build_experiment(cfg).loop.run(tmp_path / "run", cfg.resolved())
     # measured (benchmarks/mujoco_study.py): J < 1e-6 after 1 update (UR5), 3 (Panda)
     assert summary["stop_reason"] == "converged" and summary["J"][-1] < 1e-6

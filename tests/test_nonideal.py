@@ -13,7 +13,7 @@ import pytest
 from noilc_helpers import NOILC, PAPER, config, config_data
 from ilc_pin.errors import ConfigError
 from ilc_pin.experiment import build_experiment
-from ilc_pin.results import load_run
+from ilc_pin.store.results import load_run
 
 N, NV = 100, 2
 

@@ -12,15 +12,15 @@ import pytest
 from noilc_helpers import NOILC, PlanarTaskOutput, closed_loop, config, config_data, planar
 from ilc_pin.errors import ConfigError
 from ilc_pin.experiment import build_experiment
-from ilc_pin.feedback import NoFeedback
+from ilc_pin.sim.feedback import NoFeedback
 from ilc_pin.learning.base import LearnerModel
 from ilc_pin.learning.linearization import Linearizer
 from ilc_pin.learning.norm_optimal import NormOptimal, solve_lifted, solve_riccati
-from ilc_pin.outputs import JointOutput
-from ilc_pin.plant import KinematicPlant
-from ilc_pin.results import load_run
-from ilc_pin.robot import load_robot
-from ilc_pin.trial import TrialRunner
+from ilc_pin.model.outputs import JointOutput
+from ilc_pin.sim.plant import KinematicPlant
+from ilc_pin.store.results import load_run
+from ilc_pin.model.robot import load_robot
+from ilc_pin.sim.rollout import TrialRunner
 
 DT = 0.005
 

@@ -13,7 +13,7 @@ import pytest
 
 from noilc_helpers import NOILC, closed_loop, config, config_data, planar
 from test_norm_optimal import CASES, weights
-from ilc_pin.config import load_config, parse_config
+from ilc_pin.config.sections import load_config, parse_config
 from ilc_pin.errors import ConfigError, LinearizationError
 from ilc_pin.experiment import build_experiment
 from ilc_pin.learning.linearization import Linearizer
@@ -21,7 +21,7 @@ from ilc_pin.learning.norm_optimal import (NormOptimal, predicted_trial, riccati
                                            riccati_apply_python, riccati_gains,
                                            riccati_gains_python, solve_lifted)
 from ilc_pin.learning.prediction import model_runner
-from ilc_pin.outputs import JointOutput
+from ilc_pin.model.outputs import JointOutput
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 TOL = 1e-12  # relative to the largest entry of the dense solution

@@ -6,7 +6,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from ilc_pin.npz import npz_bytes
+from ilc_pin.store.npz import npz_bytes
 
 
 def savez_bytes(arrays):

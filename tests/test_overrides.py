@@ -12,8 +12,8 @@ import yaml
 from conftest import PAPER, ROOT
 from ilc_pin import ConfigError, load_config
 from ilc_pin.cli import main
-from ilc_pin.config import Config
-from ilc_pin.overrides import format_value, parse_path, parse_value, set_path
+from ilc_pin.config.sections import Config
+from ilc_pin.config.overrides import format_value, parse_path, parse_value, set_path
 
 NOILC = ROOT / "configs" / "noilc" / "ex1b_noilc.yaml"
 

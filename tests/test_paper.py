@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from conftest import PAPER, ROOT
-from ilc_pin.config import load_config
+from ilc_pin.config.sections import load_config
 from ilc_pin.experiment import build_experiment
 
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.experiment import build_experiment
-from ilc_pin.placement import joint_circle, movable_axes, ranges, task_circle
-from ilc_pin.robot import load_robot
+from ilc_pin.model.placement import joint_circle, movable_axes, ranges, task_circle
+from ilc_pin.model.robot import load_robot
 
 
 def test_the_joint_circle_runs_in_the_two_heaviest_joints_centred_in_their_range() -> None:
@@ -38,7 +38,7 @@ def test_a_planar_arm_tracks_the_two_axes_of_its_plane() -> None:
 
 
 def test_the_task_circle_is_sized_to_the_reach_and_starts_at_a_manipulable_posture() -> None:
-    from ilc_pin.task import reach
+    from ilc_pin.model.placement import reach
 
     ur5 = load_robot("ur5")
     p = task_circle(ur5, "tool0", [0, 1, 2], 0.05)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ilc_pin.plant import KinematicPlant, TorquePlant, _rk4_manifold
-from ilc_pin.robot import load_robot
+from ilc_pin.sim.plant import KinematicPlant, TorquePlant, _rk4_manifold
+from ilc_pin.model.robot import load_robot
 
 
 def textbook_rk4(f, q, v, u, h):

@@ -16,7 +16,7 @@ import yaml
 from ilc_pin.cli import main
 from ilc_pin.learn import run_config
 from ilc_pin.errors import IlcError, ResultsError
-from ilc_pin.results import Run, load_run, write_config, write_json, write_trial
+from ilc_pin.store.results import Run, load_run, write_config, write_json, write_trial
 from ilc_pin.trial import Trial, tracking_cost
 
 REPO = Path(__file__).resolve().parent.parent
@@ -204,8 +204,7 @@ def test_the_input_series_is_the_last_trial_with_the_urdf_effort_limits(joint_di
 
 def test_task_space_series_are_the_path_in_the_plane_and_the_manipulability(
         task_dir: Path) -> None:
-    from ilc_pin.plots.series import (input_series, joint_series, manipulability_series,
-                                      path_series)
+    from ilc_pin.plots.series import input_series, joint_series, manipulability_series, path_series
 
     run = load_run(task_dir)
     path = path_series(run, [0, "last"])

@@ -10,7 +10,7 @@ from noilc_helpers import NOILC, PAPER, config, config_data
 from ilc_pin.errors import ConfigError
 from ilc_pin.experiment import build_experiment
 from ilc_pin.learning.qfilter import QFilter
-from ilc_pin.results import load_run
+from ilc_pin.store.results import load_run
 
 DT = 0.005
 t = np.arange(200) * DT

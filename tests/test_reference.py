@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ilc_pin.reference import Circle, Cosine, RampStep
+from ilc_pin.model.reference import Circle, Cosine, RampStep
 
 T = np.linspace(0.0, 0.5, 101)
 REFS = [Circle(np.array([1.0, -1.0]), 0.5, 2 * np.pi),

@@ -11,12 +11,12 @@ import pytest
 import yaml
 
 from ilc_pin.cli import main
-from ilc_pin.config import load_config
+from ilc_pin.config.sections import load_config
 from ilc_pin.errors import IlcError, RobotError
 from ilc_pin.experiment import build_experiment
-from ilc_pin.registry import (HAND_WRITTEN, data_package_robots, describe, known_robot_names,
-                              registry)
-from ilc_pin.robot import load_robot
+from ilc_pin.model.registry import HAND_WRITTEN, data_package_robots, known_robot_names, registry
+from ilc_pin.model.catalogue import describe
+from ilc_pin.model.robot import load_robot
 
 
 def installed_urdfs() -> set[str]:

@@ -19,10 +19,10 @@ import yaml
 
 from conftest import DATA, ROOT, paper_config
 from ilc_pin.cli import main
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.errors import ConfigError, ResultsError
-from ilc_pin.results import (load_run, read_trial, remove_leftovers, trial_path, write_json,
-                             write_trial)
+from ilc_pin.store.results import (load_run, read_trial, remove_leftovers, trial_path, write_json,
+                                   write_trial)
 
 
 def env():
@@ -487,9 +487,9 @@ def test_the_budget_can_be_raised(tmp_path, write_config, capsys) -> None:
 
 @pytest.mark.parametrize("name", ["planar_joint", "planar3_task"])
 def test_the_disk_estimate_is_the_size_of_a_real_trial_file(made_run, name) -> None:
-    from ilc_pin.budget import estimate_for
-    from ilc_pin.config import load_config
-    from ilc_pin.experiment import build_robot
+    from ilc_pin.store.budget import estimate_for
+    from ilc_pin.config.sections import load_config
+    from ilc_pin.model.build import build_robot
 
     cfg = load_config(DATA / f"{name}.yaml")
     est = estimate_for(cfg, build_robot(cfg.robot))

@@ -1,4 +1,4 @@
-"""The model layer (ilc_pin.robot) against closed forms, URDF parsers and bad input."""
+"""The model layer (ilc_pin.model.robot) against closed forms, URDF parsers and bad input."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ import yourdfpy
 
 import planar_closed_form as cf
 from ilc_pin.errors import RobotError
-from ilc_pin.registry import HAND_WRITTEN, LOCAL_ROBOTS
-from ilc_pin.robot import InertiaOverride, Payload, known_robot_names, load_robot
+from ilc_pin.model.registry import HAND_WRITTEN, LOCAL_ROBOTS
+from ilc_pin.model.registry import known_robot_names
+from ilc_pin.model.robot import InertiaOverride, Payload, load_robot
 
 RNG = np.random.default_rng(7)
 STATES = [(RNG.uniform(-np.pi, np.pi, 2), RNG.uniform(-3, 3, 2), RNG.uniform(-40, 40, 2))

@@ -14,7 +14,7 @@ import pytest
 import yaml
 
 from ilc_pin.cli import main
-from ilc_pin.logwriters import write_log
+from ilc_pin.io.logwriters import write_log
 from robot_loop import Robot
 
 ROBOT_CONFIGS = Path(__file__).resolve().parent.parent / "configs" / "robot"

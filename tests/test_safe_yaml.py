@@ -15,9 +15,10 @@ from hypothesis import strategies as st
 
 from conftest import PAPER, ROOT
 from text_edits import edited_text
-from ilc_pin import results, safe_yaml
-from ilc_pin.safe_yaml import (MAX_DEPTH, CStrictLoader, StrictLoader, YamlError, dump_yaml,
-                               read_yaml, read_yaml_file)
+from ilc_pin.store import results
+from ilc_pin.config import safe_yaml
+from ilc_pin.config.safe_yaml import (MAX_DEPTH, CStrictLoader, StrictLoader, YamlError, dump_yaml,
+                                      read_yaml, read_yaml_file)
 
 SHIPPED = sorted(PAPER.glob("**/*.yaml")) + sorted(PAPER.parent.glob("*.yaml"))
 LOADERS = [StrictLoader] + ([CStrictLoader] if CStrictLoader is not None else [])
@@ -135,8 +136,9 @@ import sys
 sys.modules["yaml._yaml"] = None  # as if PyYAML were built without libyaml
 import yaml
 assert not yaml.__with_libyaml__
-from ilc_pin import results, safe_yaml
-from ilc_pin.config import load_config
+from ilc_pin.config import safe_yaml
+from ilc_pin.store import results
+from ilc_pin.config.sections import load_config
 assert safe_yaml.CStrictLoader is None and safe_yaml.LOADER is safe_yaml.StrictLoader
 assert safe_yaml.DUMPER is yaml.SafeDumper and results.SAFE_LOADER is yaml.SafeLoader
 assert safe_yaml.read_yaml("a: 1e-3") == {"a": 1e-3}

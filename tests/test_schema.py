@@ -10,10 +10,10 @@ from typing import Annotated, Any, Literal, Union
 
 import pytest
 
-from ilc_pin.config import Config, parse_config
-from ilc_pin.safe_yaml import read_yaml_file
-from ilc_pin.schema import (AfterValidator, Field, PlainValidator, PositiveFloat, PositiveInt,
-                            Section, ValidationError, model_validator)
+from ilc_pin.config.sections import Config, parse_config
+from ilc_pin.config.safe_yaml import read_yaml_file
+from ilc_pin.config.schema import (AfterValidator, Field, PlainValidator, PositiveFloat,
+                                   PositiveInt, Section, SchemaError, section_validator)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -52,7 +52,7 @@ class Box(Section):
     raw: Annotated[Any, PlainValidator(lambda v: v if v != "bad" else int("x"))] = None
     nested: list["Box"] | None = None
 
-    @model_validator(mode="after")
+    @section_validator(mode="after")
     def _check(self) -> "Box":
         if self.name == "forbidden":
             raise ValueError("that name is taken")
@@ -60,9 +60,9 @@ class Box(Section):
 
 
 def errors(data: dict[str, Any]) -> list[dict[str, Any]]:
-    with pytest.raises(ValidationError) as info:
-        Box.model_validate(data)
-    return info.value.errors()
+    with pytest.raises(SchemaError) as info:
+        Box.validate(data)
+    return info.value.problems()
 
 
 def kinds(data: dict[str, Any]) -> list[tuple[Any, ...]]:
@@ -70,13 +70,13 @@ def kinds(data: dict[str, Any]) -> list[tuple[Any, ...]]:
 
 
 def test_a_valid_section_converts_integers_to_floats_and_fills_defaults() -> None:
-    box = Box.model_validate({"name": "b", "size": 2, "point": [1, 2, 3],
+    box = Box.validate({"name": "b", "size": 2, "point": [1, 2, 3],
                               "part": {"kind": "b", "n": 3}, "nested": [{"name": "c", "size": 1}]})
     assert box.size == 2.0 and isinstance(box.size, float)
     assert box.point == (1.0, 2.0, 3.0) and box.count == 2 and box.mode == "auto"
     assert isinstance(box.part, Other) and box.part.n == 3
     assert isinstance(box.nested[0], Box) and box.nested[0].size == 1.0
-    assert box.model_fields_set == {"name", "size", "point", "part", "nested"}
+    assert box.fields_given == {"name", "size", "point", "part", "nested"}
 
 
 @pytest.mark.parametrize("value, kind", [
@@ -153,11 +153,11 @@ def test_a_section_is_frozen_and_copies_share_nothing_mutable() -> None:
     assert a == b and hash(a.point) == hash(b.point) and a.items is not b.items
     with pytest.raises(TypeError, match="frozen"):
         a.size = 2.0  # type: ignore[misc]
-    c = a.model_copy(update={"size": 3.0})
-    assert c.size == 3.0 and a.size == 1.0 and "size" in c.model_fields_set
+    c = a.replace(update={"size": 3.0})
+    assert c.size == 3.0 and a.size == 1.0 and "size" in c.fields_given
     with pytest.raises(ValueError, match="no field"):
-        a.model_copy(update={"nope": 1})
-    with pytest.raises(ValidationError):
+        a.replace(update={"nope": 1})
+    with pytest.raises(SchemaError):
         Box(name="b")
 
 
@@ -166,14 +166,14 @@ def test_dump_pickle_and_deepcopy_round_trip_a_real_config() -> None:
     cfg = parse_config(read_yaml_file(path), path.parent, path.name)
     data = cfg.resolved()
     assert isinstance(data["robot"]["gravity"], list)  # json mode: tuples as lists
-    assert isinstance(cfg.model_dump()["robot"]["gravity"], tuple)
-    again = Config.model_validate(data)
+    assert isinstance(cfg.as_dict()["robot"]["gravity"], tuple)
+    again = Config.validate(data)
     assert again == cfg and again.resolved() == data
     assert pickle.loads(pickle.dumps(cfg)) == cfg and copy.deepcopy(cfg) == cfg
 
 
 def test_model_fields_report_the_annotation_and_default() -> None:
-    fields = Box.model_fields
+    fields = Box.section_fields
     assert list(fields)[:3] == ["name", "size", "count"]
     assert fields["name"].is_required() and not fields["count"].is_required()
     assert fields["count"].annotation is int and fields["count"].default == 2

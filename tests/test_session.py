@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 import yaml
 
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.experiment import build_experiment
-from ilc_pin.results import load_run
-from ilc_pin.session import Session
+from ilc_pin.store.results import load_run
+from ilc_pin.session.session import Session
 
 pytestmark = pytest.mark.slow  # every test runs the CLI (a few seconds each)
 

@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 import yaml
 
-from ilc_pin import session as session_module
+from ilc_pin.session import session as session_module
 from ilc_pin.cli import main
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.errors import IlcError
-from ilc_pin.logwriters import write_log
-from ilc_pin.results import load_run
-from ilc_pin.session import Session
+from ilc_pin.io.logwriters import write_log
+from ilc_pin.store.results import load_run
+from ilc_pin.session.session import Session
 from robot_loop import Robot
 
 pytestmark = pytest.mark.slow  # each test plays and records trials (seconds each)

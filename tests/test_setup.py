@@ -22,11 +22,11 @@ def _run(args: list[str], cache: Path, cwd: Path) -> subprocess.CompletedProcess
 
 
 def test_set_up_without_a_compiler_succeeds_and_says_what_it_skipped(tmp_path) -> None:
-    built = _run(["-m", "ilc_pin.fast"], tmp_path / "cache", tmp_path)
+    built = _run(["-m", "ilc_pin.sim.fast"], tmp_path / "cache", tmp_path)
     assert built.returncode == 0, built.stderr
     assert "skipped the compiled trial loop" in built.stdout
     assert "no C++ compiler" in built.stdout and "Python trial loop" in built.stdout
-    required = _run(["-m", "ilc_pin.fast", "--require"], tmp_path / "cache", tmp_path)
+    required = _run(["-m", "ilc_pin.sim.fast", "--require"], tmp_path / "cache", tmp_path)
     assert required.returncode == 1 and "no C++ compiler" in required.stderr
     run = _run(["-m", "ilc_pin", "run", str(PAPER / "ex1b_feedback_only.yaml"),
                 "--out", str(tmp_path / "r")], tmp_path / "cache", tmp_path)

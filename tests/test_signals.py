@@ -9,9 +9,9 @@ from scipy.interpolate import CubicHermiteSpline
 from scipy.interpolate import CubicSpline as ScipySpline
 from scipy.signal import correlate, savgol_filter
 
-from ilc_pin import signals
-from ilc_pin.signals import (CubicHermite, CubicSpline, correlate_valid, linear_recurrence,
-                             savgol_derivative)
+from ilc_pin.io import signals
+from ilc_pin.io.signals import (CubicHermite, CubicSpline, correlate_valid, linear_recurrence,
+                                savgol_derivative)
 
 RATE = 500.0
 

@@ -13,13 +13,13 @@ from pathlib import Path
 
 import pytest
 
-from ilc_pin import fast
+from ilc_pin.sim import fast
 from ilc_pin.errors import RobotError
-from ilc_pin.registry import ROBOTS_DIR
-from ilc_pin.robot import load_robot, urdf_stamp, validate_urdf
+from ilc_pin.model.registry import ROBOTS_DIR
+from ilc_pin.model.robot import load_robot, urdf_stamp, validate_urdf
 
 ROOT = Path(__file__).resolve().parent.parent
-build = importlib.import_module("ilc_pin.fast.build")  # the module, not fast.build()
+build = importlib.import_module("ilc_pin.sim.fast.build")  # the module, not fast.build()
 HEAVY = ("numpy", "pinocchio", "pydantic", "yaml", "scipy", "yourdfpy", "matplotlib", "meshcat")
 
 
@@ -98,7 +98,7 @@ def test_a_urdf_is_checked_once_per_content(cache: Path, tmp_path: Path,
     urdf = tmp_path / "arm.urdf"
     shutil.copy(ROBOTS_DIR / "planar_2link.urdf", urdf)
     checked: list[Path] = []
-    monkeypatch.setattr("ilc_pin.robot.check_urdf", checked.append)
+    monkeypatch.setattr("ilc_pin.model.robot.check_urdf", checked.append)
     validate_urdf(urdf)
     validate_urdf(urdf)
     assert checked == [urdf] and urdf_stamp(urdf).is_file()
@@ -121,7 +121,7 @@ def test_loading_a_checked_urdf_does_not_import_yourdfpy(cache: Path) -> None:
     load_robot("planar_2link")  # checks it once, into the cache
     env = {"ILC_PIN_CACHE": str(cache)}
     assert "yourdfpy" not in imported_after(
-        "from ilc_pin.robot import load_robot\nload_robot('planar_2link')", env)
+        "from ilc_pin.model.robot import load_robot\nload_robot('planar_2link')", env)
 
 
 @pytest.mark.parametrize("name", ["planar_2link", "planar_3link", "panda", "ur5"])
@@ -129,7 +129,7 @@ def test_link_inertias_read_by_the_standard_library_match_yourdfpy(name: str) ->
     import numpy as np
     import yourdfpy
 
-    from ilc_pin.robot import link_inertias, resolve_urdf
+    from ilc_pin.model.robot import link_inertias, resolve_urdf
 
     path = resolve_urdf(name)[0]
     ours = link_inertias(path)
@@ -148,7 +148,7 @@ def test_link_inertias_read_by_the_standard_library_match_yourdfpy(name: str) ->
 
 def test_inertia_overrides_do_not_import_yourdfpy(cache: Path) -> None:
     load_robot("panda")  # its URDF checked once, into the cache
-    code = ("from ilc_pin.robot import InertiaOverride, load_robot\n"
+    code = ("from ilc_pin.model.robot import InertiaOverride, load_robot\n"
             "load_robot('panda', inertia_overrides=[InertiaOverride('panda_link3', 1.2)])")
     assert "yourdfpy" not in imported_after(code, {"ILC_PIN_CACHE": str(cache)})
 
@@ -195,7 +195,7 @@ def test_a_step_with_a_measured_log_imports_no_scipy(tmp_path: Path, change: dic
     import yaml
 
     from ilc_pin.cli import main
-    from ilc_pin.logwriters import write_log
+    from ilc_pin.io.logwriters import write_log
     from robot_loop import Robot
 
     data = yaml.safe_load((ROOT / "configs/robot/ur5_position_circle.yaml").read_text())

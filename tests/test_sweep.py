@@ -412,7 +412,7 @@ def test_a_killed_coordinator_loses_no_finished_member(tmp_path, backend) -> Non
 
 @pytest.mark.slow
 def test_a_member_whose_folder_another_process_holds_fails_without_writing(tmp_path) -> None:
-    from ilc_pin.lock import folder_lock
+    from ilc_pin.store.lock import folder_lock
 
     sweep = grid(tmp_path, parameters=[{"path": "feedback.Kp", "values": [10.0]}])
     out, folder = tmp_path / "out", tmp_path / "out" / "members" / "m0000"

@@ -9,13 +9,13 @@ import yaml
 
 import planar_closed_form as cf
 from conftest import PAPER, ROOT
-from ilc_pin.config import load_config, parse_config
+from ilc_pin.config.sections import load_config, parse_config
 from ilc_pin.errors import ConfigError, RobotError
 from ilc_pin.experiment import build_experiment
 from ilc_pin.learning.redundancy import GradientProjection, JointLimitDistance, Manipulability
-from ilc_pin.results import load_run
-from ilc_pin.robot import load_robot
-from ilc_pin.task import TaskOutput, manipulability
+from ilc_pin.store.results import load_run
+from ilc_pin.model.robot import load_robot
+from ilc_pin.model.task import TaskOutput, manipulability
 
 RNG = np.random.default_rng(3)
 STATES = [(RNG.uniform(-np.pi, np.pi, 3), RNG.uniform(-2, 2, 3)) for _ in range(10)]

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.experiment import build_experiment
 
 TEMPLATES = Path(__file__).resolve().parent.parent / "configs" / "templates"

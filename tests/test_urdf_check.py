@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from ilc_pin.errors import RobotError
-from ilc_pin.registry import ROBOTS_DIR
-from ilc_pin.robot import load_robot, resolve_urdf
-from ilc_pin.urdf_check import check_urdf_file
+from ilc_pin.model.registry import ROBOTS_DIR
+from ilc_pin.model.robot import load_robot, resolve_urdf
+from ilc_pin.model.urdf_check import check_urdf_file
 
 PLANAR = (ROBOTS_DIR / "planar_2link.urdf").read_text()
 INERTIA = ('<inertia ixx="0.0001" ixy="0" ixz="0" iyy="0.16666666666666666" iyz="0" '

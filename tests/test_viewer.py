@@ -16,7 +16,7 @@ import yaml
 
 from conftest import edit_config
 from ilc_pin.errors import ResultsError, RobotError
-from ilc_pin.results import list_trials, read_trial, trial_path, write_json, write_trial
+from ilc_pin.store.results import list_trials, read_trial, trial_path, write_json, write_trial
 from ilc_pin.viewer import build_timeline, load_replay, parse_iterations
 from ilc_pin.viewer.draw import message_count
 from ilc_pin.viewer.geometry import frame_points, tube, view_direction

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from ilc_pin.writer import Writer
+from ilc_pin.store.writer import Writer
 
 
 def test_every_file_is_at_its_name_by_close_with_no_temporary_left(tmp_path: Path) -> None:

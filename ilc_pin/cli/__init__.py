@@ -15,8 +15,8 @@ import logging
 import sys
 from typing import Sequence
 
-from .._version import __version__
-from ..errors import IlcError
+from ilc_pin._version import __version__
+from ilc_pin.errors import IlcError
 
 #: Subcommand modules of this package, in the order `ilc-pin --help` lists them.
 COMMANDS = ("run", "step", "sweep", "reproduce", "plot", "view", "check", "robots")

@@ -29,9 +29,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def cmd_check(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ..check import MAX_LIFTED, check, fmt
-    from ..config import load_config
-    from ..experiment import build_experiment
+    from ilc_pin.check import MAX_LIFTED, check, fmt
+    from ilc_pin.config.sections import load_config
+    from ilc_pin.experiment import build_experiment
 
     cfg = load_config(Path(args.config))
     exp = build_experiment(cfg)

@@ -7,7 +7,7 @@ import sys
 from typing import TYPE_CHECKING, Callable
 
 if TYPE_CHECKING:
-    from ..loop import Progress
+    from ilc_pin.loop import Progress
 
 Echo = Callable[[str], None]
 

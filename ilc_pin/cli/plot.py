@@ -29,10 +29,10 @@ COMPARE_EPILOG = """examples:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from ..plots import plot_run
-    from ..plots.series import parse_iterations
-    from ..results import load_run
-    from ..sweep.report import is_sweep_folder
+    from ilc_pin.plots import plot_run
+    from ilc_pin.plots.series import parse_iterations
+    from ilc_pin.store.results import load_run
+    from ilc_pin.sweep.report import is_sweep_folder
 
     if is_sweep_folder(args.result):
         return plot_sweep_folder(args)
@@ -47,8 +47,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def plot_sweep_folder(args: argparse.Namespace) -> int:
     """A sweep folder (`ilc-pin sweep`): heatmaps, J curves, fraction converged."""
-    from ..plots.sweep import plot_sweep
-    from ..sweep.report import load_sweep_result, report_lines
+    from ilc_pin.plots.sweep import plot_sweep
+    from ilc_pin.sweep.report import load_sweep_result, report_lines
 
     result = load_sweep_result(args.result)
     out = Path(args.out) if args.out else result.directory / "plots"
@@ -61,8 +61,8 @@ def plot_sweep_folder(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from ..plots import compare_runs
-    from ..results import load_run
+    from ilc_pin.plots import compare_runs
+    from ilc_pin.store.results import load_run
 
     runs = [load_run(d) for d in args.results]
     paths = compare_runs(runs, Path(args.out) / f"{args.name}.png", args.title, args.svg)

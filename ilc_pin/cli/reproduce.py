@@ -6,7 +6,7 @@ import argparse
 import time
 from pathlib import Path
 
-from ..errors import IlcError
+from ilc_pin.errors import IlcError
 
 PAPER_CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "paper"
 
@@ -31,13 +31,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from ..reproduce import reproduce
+    from ilc_pin.reproduce import reproduce
 
     folder = Path(args.configs)
     configs = sorted(folder.glob("*.yaml")) + sorted(folder.glob("*/*.yaml"))
     if not configs:
         raise IlcError(f"no *.yaml configs in {args.configs}")
-    from ..sweep.backends import InlineBackend, make_backend
+    from ilc_pin.sweep.backends import InlineBackend, make_backend
 
     start = time.perf_counter()
     backend = (InlineBackend() if args.backend == "inline"

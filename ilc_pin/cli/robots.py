@@ -19,8 +19,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def cmd_robots(args: argparse.Namespace) -> int:
-    from ..errors import RobotError
-    from ..registry import describe, known_robot_names, unknown_name_message
+    from ilc_pin.errors import RobotError
+    from ilc_pin.model.catalogue import describe
+    from ilc_pin.model.registry import known_robot_names, unknown_name_message
 
     names = args.names or known_robot_names()
     unknown = [n for n in names if n not in known_robot_names()]

@@ -16,8 +16,8 @@ import sys
 import threading
 from pathlib import Path
 
-from ..budget import DEFAULT_DISK_MB, DEFAULT_MEMORY_MB
-from .common import echo_until_closed, fmt_J, progress_line
+from ilc_pin.store.budget import DEFAULT_DISK_MB, DEFAULT_MEMORY_MB
+from ilc_pin.cli.common import echo_until_closed, fmt_J, progress_line
 
 
 class Terminated(BaseException):
@@ -92,7 +92,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..learn import run_config
+    from ilc_pin.learn import run_config
 
     echo = None if args.quiet else echo_until_closed()
     previous = _on_sigterm()

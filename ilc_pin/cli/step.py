@@ -1,6 +1,6 @@
 """`ilc-pin step CONFIG --session DIR [--measured FILE]`: one step of learning on a real
 robot: record the measured trial, learn, write the next command (a thin shell over
-`ilc_pin.session.Session`). Exit code 3: the safety gate refused the command."""
+`ilc_pin.session.session.Session`). Exit code 3: the safety gate refused the command."""
 
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def cmd_step(args: argparse.Namespace) -> int:
-    from ..session import Session
+    from ilc_pin.session.session import Session
 
     session = Session(Path(args.config), Path(args.session))
     result = session.step(args.measured and Path(args.measured), seed=args.seed,

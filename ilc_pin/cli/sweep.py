@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from .common import echo_until_closed, fmt_J
+from ilc_pin.cli.common import echo_until_closed, fmt_J
 
 EPILOG = """examples:
   ilc-pin sweep configs/sweeps/ex2a_gain_grid.yaml                 2 local Dask workers
@@ -38,8 +38,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from ..sweep import load_sweep, make_backend, run_sweep
-    from ..sweep.report import load_sweep_result, report_lines
+    from ilc_pin.sweep import load_sweep, make_backend, run_sweep
+    from ilc_pin.sweep.report import load_sweep_result, report_lines
 
     sweep = load_sweep(args.sweep)
     out = Path(args.out) if args.out else Path("runs") / sweep.name

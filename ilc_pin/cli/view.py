@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..errors import IlcError
+from ilc_pin.errors import IlcError
 
 MIN_SPEED, MAX_SPEED = 0.01, 100.0
 """Playback speeds `view` and `export-html` accept (a slower one makes a huge animation)."""
@@ -91,7 +91,7 @@ def describe(scene: Any) -> str:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    from ..viewer import show
+    from ilc_pin.viewer import show
 
     try:
         live = show(args.result_dir, args.iterations, port=args.port, frame=args.frame,
@@ -120,8 +120,8 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 def cmd_export_html(args: argparse.Namespace) -> int:
-    from ..viewer import replay_scene
-    from ..viewer.html import write_page
+    from ilc_pin.viewer import replay_scene
+    from ilc_pin.viewer.html import write_page
 
     out = Path(args.out) if args.out else Path(args.result_dir) / "replay.html"
     scene = replay_scene(args.result_dir, args.iterations, frame=args.frame,

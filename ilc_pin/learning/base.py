@@ -7,10 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..feedback import Feedback
-from ..outputs import OutputMap
-from ..robot import Robot
-from ..trial import Trial
+from ilc_pin.sim.feedback import Feedback
+from ilc_pin.model.outputs import OutputMap
+from ilc_pin.model.robot import Robot
+from ilc_pin.trial import Trial
 
 
 @dataclass(frozen=True)

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..trial import Trial
-from .base import Update
-from .operators import Operator
+from ilc_pin.trial import Trial
+from ilc_pin.learning.base import Update
+from ilc_pin.learning.operators import Operator
 
 
 class Law(ABC):

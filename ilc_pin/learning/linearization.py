@@ -20,7 +20,7 @@ States are in tangent coordinates dx = (dq, dv), both of size nv: on a continuou
 by the angle dq, whose Jacobians are the identity (SO(2) is commutative), so the chain
 rule is the same as for revolute joints.
 
-A^rk4, B^rk4 are computed by the compiled loop (`ilc_pin.fast.linearize`, the same formulas
+A^rk4, B^rk4 are computed by the compiled loop (`ilc_pin.sim.fast.linearize`, the same formulas
 in C++) when it is available and applies (a torque model with nq == nv: no continuous
 joint); `_step_jacobians` below is the reference and the fallback.
 """
@@ -31,11 +31,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import IlcError, LinearizationError
-from ..fast import linearize as fast_linearize
-from ..feedback import Feedback, NoFeedback, TaskPD
-from ..trial import Trial
-from .base import LearnerModel
+from ilc_pin.errors import IlcError, LinearizationError
+from ilc_pin.sim.fast import linearize as fast_linearize
+from ilc_pin.sim.feedback import Feedback, NoFeedback, TaskPD
+from ilc_pin.trial import Trial
+from ilc_pin.learning.base import LearnerModel
 
 
 @dataclass(frozen=True)

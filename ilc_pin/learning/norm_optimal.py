@@ -7,7 +7,7 @@ dx_{k+1} = A_k dx_k + B_k du_k, dx_0 = 0, the update du = u^{i+1} - u^i minimise
 
 Two solvers give the same minimiser: `solve_lifted` (dense normal equations on the lifted
 G_bar, O(N^3): the oracle) and `solve_riccati` (backward Riccati recursion of the
-equivalent finite-horizon LQ problem, O(N): the default; compiled in `ilc_pin.fast` when
+equivalent finite-horizon LQ problem, O(N): the default; compiled in `ilc_pin.sim.fast` when
 available, `riccati_python` the reference). The recursion splits into the gains (P_k, K_k
 and the Cholesky factor of H_k: they depend only on the linearization and the weights,
 `riccati_gains`) and their application to one trial's error (`riccati_apply`,
@@ -31,12 +31,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import LinearizationError
-from ..fast import linearize as fast_linearize
-from ..trial import Trial, TrialRunner
-from .base import LearnerModel, Update
-from .linearization import Linearization, Linearizer
-from .prediction import model_runner
+from ilc_pin.errors import LinearizationError
+from ilc_pin.sim.fast import linearize as fast_linearize
+from ilc_pin.trial import Trial
+from ilc_pin.sim.rollout import TrialRunner
+from ilc_pin.learning.base import LearnerModel, Update
+from ilc_pin.learning.linearization import Linearization, Linearizer
+from ilc_pin.learning.prediction import model_runner
 
 
 def _normal_equations(lin: Linearization, Q: np.ndarray, R: np.ndarray,
@@ -64,7 +65,7 @@ def lifted_gain(lin: Linearization, Q: np.ndarray, R: np.ndarray, S: np.ndarray)
 
 def solve_riccati(lin: Linearization, e: np.ndarray, u: np.ndarray, Q: np.ndarray,
                   R: np.ndarray, S: np.ndarray, use_fast: bool = True) -> np.ndarray:
-    """`riccati_python`, by the compiled sweep (`ilc_pin.fast.linearize`) when available."""
+    """`riccati_python`, by the compiled sweep (`ilc_pin.sim.fast.linearize`) when available."""
     if use_fast and fast_linearize.available():
         return fast_linearize.riccati(lin.A, lin.B, lin.C, Q, R, S, e, u)
     return riccati_python(lin, e, u, Q, R, S)
@@ -121,7 +122,7 @@ class RiccatiGains:
 
 def riccati_gains(lin: Linearization, Q: np.ndarray, R: np.ndarray, S: np.ndarray,
                   use_fast: bool = True) -> RiccatiGains:
-    """`riccati_gains_python`, compiled (`ilc_pin.fast.linearize`) when available."""
+    """`riccati_gains_python`, compiled (`ilc_pin.sim.fast.linearize`) when available."""
     if use_fast and fast_linearize.available():
         return RiccatiGains(*fast_linearize.riccati_gains(lin.A, lin.B, lin.C, Q, R, S))
     return riccati_gains_python(lin, Q, R, S)
@@ -129,7 +130,7 @@ def riccati_gains(lin: Linearization, Q: np.ndarray, R: np.ndarray, S: np.ndarra
 
 def riccati_apply(lin: Linearization, gains: RiccatiGains, e: np.ndarray, u: np.ndarray,
                   Q: np.ndarray, S: np.ndarray, use_fast: bool = True) -> np.ndarray:
-    """`riccati_apply_python`, compiled (`ilc_pin.fast.linearize`) when available."""
+    """`riccati_apply_python`, compiled (`ilc_pin.sim.fast.linearize`) when available."""
     if use_fast and fast_linearize.available():
         return fast_linearize.riccati_apply(lin.A, lin.B, lin.C, Q, S, gains.K, gains.L, e, u)
     return riccati_apply_python(lin, gains, e, u, Q, S)

@@ -14,9 +14,9 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
-from ..outputs import JointOutput
-from ..trial import Trial
-from .base import LearnerModel
+from ilc_pin.model.outputs import JointOutput
+from ilc_pin.trial import Trial
+from ilc_pin.learning.base import LearnerModel
 
 
 def damped_pinv(A: np.ndarray, damping: float = 0.0) -> np.ndarray:

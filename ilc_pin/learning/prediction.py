@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..plant import KinematicPlant, TorquePlant
-from ..trial import TrialRunner
-from .base import LearnerModel
+from ilc_pin.sim.plant import KinematicPlant, TorquePlant
+from ilc_pin.sim.rollout import TrialRunner
+from ilc_pin.learning.base import LearnerModel
 
 
 def model_runner(learner: LearnerModel, runner: TrialRunner,

@@ -3,7 +3,7 @@
     u_ff^{i+1} = Q(u_ff^i + sum_j delta_j(trial i))
 
 Q is a Butterworth low-pass of the given order run forward and backward
-(`ilc_pin.signals.Butterworth`, as scipy's `sosfiltfilt`): no phase lag, magnitude
+(`ilc_pin.io.signals.Butterworth`, as scipy's `sosfiltfilt`): no phase lag, magnitude
 |H(f)|^2 (so -6 dB at the cut-off), odd extension at both ends so a constant or a ramp passes unchanged. It works with every
 learning law, since it acts on the summed result.
 """
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..signals import Butterworth
+from ilc_pin.io.signals import Butterworth
 
 
 class QFilter:

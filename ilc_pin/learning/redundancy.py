@@ -17,10 +17,10 @@ from typing import Mapping
 
 import numpy as np
 
-from ..task import TaskOutput, manipulability
-from ..trial import Trial
-from .base import LearnerModel, Update
-from .operators import damped_pinv
+from ilc_pin.model.task import TaskOutput, manipulability
+from ilc_pin.trial import Trial
+from ilc_pin.learning.base import LearnerModel, Update
+from ilc_pin.learning.operators import damped_pinv
 
 
 class Criterion(ABC):

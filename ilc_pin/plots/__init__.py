@@ -8,6 +8,6 @@
 in the one look of `style`.
 """
 
-from .figures import compare_runs, figures_for, plot_run
+from ilc_pin.plots.figures import compare_runs, figures_for, plot_run
 
 __all__ = ["compare_runs", "figures_for", "plot_run"]

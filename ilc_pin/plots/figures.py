@@ -15,10 +15,10 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from ..results import Run
-from . import series as S
-from .style import (LIMIT, REFERENCE, TOLERANCE, new_figure, run_style, save, styled,
-                    trial_colors)
+from ilc_pin.store.results import Run
+from ilc_pin.plots import series as S
+from ilc_pin.plots.style import (LIMIT, REFERENCE, TOLERANCE, new_figure, run_style, save, styled,
+                                 trial_colors)
 
 #: Heights (in rows of axes) of the task-path figure (equal x and y scales) and of the
 #: comparison (its legend grows with the number of runs).

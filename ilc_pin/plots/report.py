@@ -8,8 +8,8 @@ import re
 from pathlib import Path
 from typing import Callable, Sequence
 
-from ..results import Run, load_run
-from .figures import compare_runs, plot_run
+from ilc_pin.store.results import Run, load_run
+from ilc_pin.plots.figures import compare_runs, plot_run
 
 #: Per-run figures shown in the report (J is in the comparison already).
 REPORT_FIGURES = ("error", "joints", "inputs", "path", "manipulability")

@@ -14,8 +14,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..errors import IlcError, ResultsError
-from ..results import Run
+from ilc_pin.errors import IlcError, ResultsError
+from ilc_pin.store.results import Run
 
 log = logging.getLogger(__name__)
 
@@ -314,11 +314,11 @@ def input_limit(run: Run, nv: int) -> tuple[np.ndarray | None, str]:
 
 
 def urdf_effort_limits(run: Run) -> np.ndarray | None:
-    from ..config import RobotCfg
-    from ..experiment import build_robot
+    from ilc_pin.config.sections import RobotCfg
+    from ilc_pin.model.build import build_robot
 
     try:
-        robot = build_robot(RobotCfg.model_validate(run.config["robot"]))
+        robot = build_robot(RobotCfg.validate(run.config["robot"]))
     except (IlcError, KeyError, TypeError, ValueError, OSError) as exc:
         log.warning("%s: robot not loaded, no effort limits drawn: %s", run.name, exc)
         return None

@@ -89,7 +89,7 @@ def save(fig: Figure, path: Path, svg: bool = False) -> list[Path]:
     """Write fig to path (.png) and, if svg, next to it as .svg; returns the files. Each is
     written atomically (`results.atomic_write`): a full disk or a read-only folder is a
     `ResultsError` and leaves an earlier figure intact."""
-    from ..results import atomic_write
+    from ilc_pin.store.results import atomic_write
 
     paths = [path.with_suffix(".png")] + ([path.with_suffix(".svg")] if svg else [])
     for p in paths:

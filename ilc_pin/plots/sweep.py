@@ -17,8 +17,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..sweep.report import SweepResult, convergence_by_setting
-from .style import new_figure, run_style, save, styled
+from ilc_pin.sweep.report import SweepResult, convergence_by_setting
+from ilc_pin.plots.style import new_figure, run_style, save, styled
 
 SHORT = {"converged": "", "max_iterations": "max", "diverged": "div", "singular": "sing",
          "no_improvement": "flat", "linearization_failed": "lin", "": "fail"}

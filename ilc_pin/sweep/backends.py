@@ -11,7 +11,7 @@ import multiprocessing
 import os
 from typing import Any, Callable, Iterable
 
-from ..errors import IlcError
+from ilc_pin.errors import IlcError
 
 log = logging.getLogger(__name__)
 

@@ -40,7 +40,7 @@ def run_member(config: dict[str, Any] | str, folder: str,
     if isinstance(config, str):
         config = json.loads(config)
     try:
-        from ..lock import folder_lock
+        from ilc_pin.store.lock import folder_lock
 
         with folder_lock(out, "sweep member"):  # held until member.json is written
             return _run_locked(config, out, start)
@@ -53,9 +53,9 @@ def _run_locked(config: dict[str, Any], out: Path, start: float) -> dict[str, An
     try:
         from threadpoolctl import threadpool_limits
 
-        from ..config import parse_config
-        from ..learn import run_config
-        from ..results import list_trials
+        from ilc_pin.config.sections import parse_config
+        from ilc_pin.learn import run_config
+        from ilc_pin.store.results import list_trials
 
         with threadpool_limits(1):  # one BLAS thread: same numbers on every backend
             summary, _ = run_config(parse_config(config), out, resume=bool(list_trials(out)))
@@ -91,7 +91,7 @@ def read_row(folder: Path) -> dict[str, Any] | None:
 
 
 def _write_row(out: Path, row: dict[str, Any]) -> None:
-    from ..results import write_json
+    from ilc_pin.store.results import write_json
 
     try:
         write_json(out / MEMBER_FILE, row)

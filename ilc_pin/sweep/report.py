@@ -10,8 +10,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..errors import ResultsError
-from .runner import SWEEP_FILE, TABLE_FILE
+from ilc_pin.errors import ResultsError
+from ilc_pin.sweep.runner import SWEEP_FILE, TABLE_FILE
 
 
 @dataclass(frozen=True)

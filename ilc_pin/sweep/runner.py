@@ -26,10 +26,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
-from ..results import write_json
-from .backends import SweepError
-from .member import MEMBER_FILE, ROW_FIELDS, read_row, run_member
-from .spec import Member, Sweep
+from ilc_pin.store.results import write_json
+from ilc_pin.sweep.backends import SweepError
+from ilc_pin.sweep.member import MEMBER_FILE, ROW_FIELDS, read_row, run_member
+from ilc_pin.sweep.spec import Member, Sweep
 
 log = logging.getLogger(__name__)
 
@@ -175,7 +175,7 @@ def run_sweep(sweep: Sweep, out: str | Path, backend: Any,
     sweep.json; returns the sweep.json content."""
     out = Path(out)
     identity = {"name": sweep.name, "source": sweep.source,
-                "sweep": sweep.cfg.model_dump(mode="json"), "base": sweep.base}
+                "sweep": sweep.cfg.as_dict(mode="json"), "base": sweep.base}
     _claim(out, identity)
     progress = SweepProgress(total=sweep.size)
     for member in sweep.members():  # validate all first (streamed): bad input runs nothing
@@ -213,7 +213,7 @@ def _pending(sweep: Sweep, out: Path, progress: SweepProgress) -> Iterator[Task]
 
 def _remove(folder: Path) -> None:
     """Delete a failed member's folder, unless a process still works in it (its lock)."""
-    from ..lock import folder_lock
+    from ilc_pin.store.lock import folder_lock
 
     with folder_lock(folder, "sweep coordinator"):
         for child in folder.iterdir():
@@ -274,7 +274,7 @@ def _cell(value: Any) -> Any:
     if isinstance(value, float):
         return repr(value) if math.isfinite(value) else ""
     if isinstance(value, (list, dict)):
-        from ..overrides import format_value
+        from ilc_pin.config.overrides import format_value
 
         return format_value(value)
     return value

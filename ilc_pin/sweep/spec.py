@@ -34,11 +34,11 @@ from typing import Annotated, Any, Iterator, Literal
 
 import numpy as np
 
-from ..config import Config, Strict, parse_config
-from ..errors import ConfigError
-from ..overrides import apply_overrides, format_path, format_value, parse_path
-from ..safe_yaml import YamlError, check_plain, read_yaml_file
-from ..schema import Field, PositiveInt, ValidationError, model_validator
+from ilc_pin.config.sections import Config, Strict, parse_config
+from ilc_pin.errors import ConfigError
+from ilc_pin.config.overrides import apply_overrides, format_path, format_value, parse_path
+from ilc_pin.config.safe_yaml import YamlError, check_plain, read_yaml_file
+from ilc_pin.config.schema import Field, PositiveInt, SchemaError, section_validator
 
 
 class RangeCfg(Strict):
@@ -49,7 +49,7 @@ class RangeCfg(Strict):
     num: PositiveInt
     scale: Literal["linear", "log"] = "linear"
 
-    @model_validator(mode="after")
+    @section_validator(mode="after")
     def _positive_for_log(self) -> "RangeCfg":
         if self.scale == "log" and min(self.start, self.stop) <= 0:
             raise ValueError("a log range needs start > 0 and stop > 0")
@@ -70,9 +70,9 @@ class DistributionCfg(Strict):
     integers: tuple[int, int] | None = None
     choice: Annotated[list[Any], Field(min_length=1)] | None = None
 
-    @model_validator(mode="after")
+    @section_validator(mode="after")
     def _one(self) -> "DistributionCfg":
-        given = [k for k in type(self).model_fields if getattr(self, k) is not None]
+        given = [k for k in type(self).section_fields if getattr(self, k) is not None]
         if len(given) != 1:
             raise ValueError("give exactly one of uniform, loguniform, normal, integers, "
                              f"choice (got {', '.join(given) or 'none'})")
@@ -113,7 +113,7 @@ class ParameterCfg(Strict):
     seed: Annotated[int, Field(ge=0)] = 0
     zip: Annotated[list["ParameterCfg"], Field(min_length=1)] | None = None
 
-    @model_validator(mode="after")
+    @section_validator(mode="after")
     def _kind(self) -> "ParameterCfg":
         kinds = [k for k in ("values", "range", "random", "zip") if getattr(self, k) is not None]
         if len(kinds) != 1:
@@ -161,7 +161,7 @@ class SweepCfg(Strict):
     parameters: Annotated[list[ParameterCfg], Field(min_length=1)]
     derived: dict[str, str] = {}
 
-    @model_validator(mode="after")
+    @section_validator(mode="after")
     def _one_base(self) -> "SweepCfg":
         if (self.base is None) == (self.config is None):
             raise ValueError("give exactly one of 'base' (a config file) or 'config' (inline)")
@@ -259,11 +259,11 @@ def parse_sweep(data: Any, base_dir: Path, source: str = "sweep") -> Sweep:
                           f"{type(data).__name__}")
     try:
         check_plain(data)
-        cfg = SweepCfg.model_validate(data)
+        cfg = SweepCfg.validate(data)
     except YamlError as exc:
         raise ConfigError(f"{source}: {exc}") from None
-    except ValidationError as exc:
-        msgs = [_describe_sweep_error(e) for e in exc.errors()]
+    except SchemaError as exc:
+        msgs = [_describe_sweep_error(e) for e in exc.problems()]
         raise ConfigError(f"{source}: invalid sweep:\n  - " + "\n  - ".join(msgs)) from None
     base, base_from = _base(cfg, base_dir, source)
     origins = {path: "'set'" for path in cfg.set}
@@ -395,11 +395,11 @@ def _describe_sweep_error(err: dict[str, Any]) -> str:
     if err["type"] == "extra_forbidden":
         model: Any = SweepCfg
         for part in loc[:-1]:
-            if isinstance(part, str) and part in getattr(model, "model_fields", {}):
-                ann = model.model_fields[part].annotation
+            if isinstance(part, str) and part in getattr(model, "section_fields", {}):
+                ann = model.section_fields[part].annotation
                 model = next((m for m in (SweepCfg, ParameterCfg, RangeCfg, DistributionCfg)
                               if m.__name__ in repr(ann)), model)
-        keys = ", ".join(getattr(model, "model_fields", {}))
+        keys = ", ".join(getattr(model, "section_fields", {}))
         return f"unknown key '{loc[-1]}' in '{format_path(loc[:-1])}'; allowed keys: {keys}"
     if err["type"] == "missing":
         return f"missing required key '{path}'"

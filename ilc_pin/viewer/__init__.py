@@ -18,13 +18,13 @@ import html
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
-from .runs import load_finished_run, parse_iterations
-from .scene import Replay, Segment, load_replay
-from .server import MeshcatServer, ViewerError
-from .timeline import Timeline, build_timeline
+from ilc_pin.viewer.runs import load_finished_run, parse_iterations
+from ilc_pin.viewer.scene import Replay, Segment, load_replay
+from ilc_pin.viewer.server import MeshcatServer, ViewerError
+from ilc_pin.viewer.timeline import Timeline, build_timeline
 
 if TYPE_CHECKING:
-    from .draw import ReplayScene
+    from ilc_pin.viewer.draw import ReplayScene
 
 Iterations = str | Sequence[int | str] | None
 
@@ -37,7 +37,7 @@ def replay_scene(directory: str | Path, iterations: Iterations = None, *,
                  frame: str | None = None, speed: float = 1.0, fps: int = 30,
                  hold: float = 0.5, play: bool = True) -> "ReplayScene":
     """Build the meshcat commands of a replay (see `load_replay` and `build_timeline`)."""
-    from .draw import build_scene
+    from ilc_pin.viewer.draw import build_scene
 
     replay = load_replay(directory, iterations, frame)
     return build_scene(replay, build_timeline(replay, fps, speed, hold), play)
@@ -47,7 +47,7 @@ def export_html(directory: str | Path, out: str | Path, iterations: Iterations =
                 **options: object) -> Path:
     """Write a self-contained replay page (no server, no network) to `out`; returns it.
     `options` are those of `replay_scene` (frame, speed, fps, hold, play)."""
-    from .html import write_page
+    from ilc_pin.viewer.html import write_page
 
     return write_page(replay_scene(directory, iterations, **options), out)  # type: ignore[arg-type]
 

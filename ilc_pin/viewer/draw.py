@@ -32,11 +32,11 @@ with warnings.catch_warnings():  # meshcat 0.3.2 imports pyzmq's deprecated zmq.
     from meshcat.animation import Animation
     from pinocchio.visualize import MeshcatVisualizer
 
-from ..robot import Robot
-from .geometry import (REFERENCE_RGB, frame_points, rgb_int, trace_colors, tube,
-                       view_direction)
-from .scene import Replay
-from .timeline import Timeline
+from ilc_pin.model.robot import Robot
+from ilc_pin.viewer.geometry import (REFERENCE_RGB, frame_points, rgb_int, trace_colors, tube,
+                                     view_direction)
+from ilc_pin.viewer.scene import Replay
+from ilc_pin.viewer.timeline import Timeline
 
 log = logging.getLogger(__name__)
 

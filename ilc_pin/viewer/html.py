@@ -18,10 +18,10 @@ from typing import Any
 
 import umsgpack
 
-from ..results import atomic_write
-from .draw import ReplayScene
-from .geometry import REFERENCE_RGB
-from .server import ViewerError
+from ilc_pin.store.results import atomic_write
+from ilc_pin.viewer.draw import ReplayScene
+from ilc_pin.viewer.geometry import REFERENCE_RGB
+from ilc_pin.viewer.server import ViewerError
 
 PAGE = """<!DOCTYPE html>
 <html>

@@ -13,8 +13,8 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import ResultsError
-from ..results import Run, load_run
+from ilc_pin.errors import ResultsError
+from ilc_pin.store.results import Run, load_run
 
 log = logging.getLogger(__name__)
 

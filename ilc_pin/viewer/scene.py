@@ -15,12 +15,12 @@ from typing import Sequence
 
 import numpy as np
 
-from ..errors import ResultsError, RobotError
-from ..results import Run
-from ..registry import entry
-from ..robot import Robot
-from ..trial import Trial
-from .runs import load_finished_run, parse_iterations
+from ilc_pin.errors import ResultsError, RobotError
+from ilc_pin.store.results import Run
+from ilc_pin.model.registry import entry
+from ilc_pin.model.robot import Robot
+from ilc_pin.trial import Trial
+from ilc_pin.viewer.runs import load_finished_run, parse_iterations
 
 log = logging.getLogger(__name__)
 
@@ -95,11 +95,11 @@ def load_replay(directory: str | Path, iterations: str | Sequence[int | str] | N
 
 def run_robot(run: Run) -> Robot:
     """The learner's robot of a run, rebuilt from its resolved config."""
-    from ..config import RobotCfg
-    from ..experiment import build_robot
+    from ilc_pin.config.sections import RobotCfg
+    from ilc_pin.model.build import build_robot
 
     try:
-        cfg = RobotCfg.model_validate(run.config["robot"])
+        cfg = RobotCfg.validate(run.config["robot"])
     except Exception as exc:
         raise ResultsError(f"{run.directory}/config.yaml has no valid 'robot' section: {exc}") \
             from exc

@@ -12,7 +12,7 @@ import sys
 import time
 from typing import Any
 
-from ..errors import IlcError
+from ilc_pin.errors import IlcError
 
 log = logging.getLogger(__name__)
 

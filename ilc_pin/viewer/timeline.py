@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .scene import Replay
+from ilc_pin.viewer.scene import Replay
 
 
 @dataclass(frozen=True)

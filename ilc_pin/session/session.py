@@ -1,0 +1,588 @@
+"""A learning session on a real robot: recorded trial in, next command out (`ilc-pin step`).
+
+    session = Session("configs/robot/ur5_position_circle.yaml", "sessions/ur5")
+    session.step()                       # the first command: zero, initial_u_ff or --seed
+    # ... the robot plays DIR/command.npz, the trial is recorded to trial0.csv ...
+    result = session.step("trial0.csv")  # record it, learn, write the next command
+
+A session folder has the format of a run folder (config.yaml, summary.json, trials/), so
+`plot`, `compare`, `view` and `export-html` read it unchanged, and also:
+
+    DIR/command.npz, command.csv   the command to play next (absent when none is due)
+    DIR/command_<R>hz.npz, .csv    the same resampled to a controller rate (--rate R)
+    DIR/commands/command_<i>.npz   every command written, i = the trial it is for (+ .csv)
+    DIR/measured/trial_<i>.<ext>   a copy of each raw measured file
+    DIR/session.json               per command its source and safety verdict; per trial
+                                   the measured file (name, sha256), its alignment and
+                                   start-state error; the pending command
+    DIR/cache/norm_optimal_*.npz   the frozen linearization of `linearize: prediction`
+                                   (`linearization_cache.py`; safe to delete)
+
+Trials recorded from logs go through the same learner as simulated ones: the measured log
+is aligned and turned into a `Trial` (`source.MeasuredTrials`), then the learning loop's
+own `decide` (stop rules) and `next_input` (every configured law on the measured error;
+norm-optimal ILC on its frozen linearization, `linearize: prediction`, or linearised
+along the measured trajectory, `last_trial`) run on the session's trials, and the safety
+gate (`safety.py`) checks the prediction before anything is written.
+
+Crash safety: a step computes everything first, then stages every file it writes under
+DIR/.pending/, writes DIR/.pending/manifest.json (the commit point) and only then moves
+the files into place. Opening a session finishes a committed step (roll forward) or
+discards an uncommitted one, so a step interrupted at any point leaves the session as
+before the step or as after it, never half-way. A refused step writes nothing.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import logging
+import os
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+import yaml
+
+from ilc_pin.store import results
+from ilc_pin.sim.channel import robot_gains
+from ilc_pin.config.sections import Config, load_config, parse_config
+from ilc_pin.errors import IlcError, LinearizationError, ResultsError
+from ilc_pin.experiment import Experiment, build_experiment
+from ilc_pin.store.linearization_cache import LinearizationCache
+from ilc_pin.store.lock import folder_lock
+from ilc_pin.session.safety import SafetyGate, Verdict, start_error
+from ilc_pin.session.sources import MeasuredTrials
+from ilc_pin.trial import Trial
+
+log = logging.getLogger(__name__)
+
+SESSION_FILE = "session.json"
+PENDING = ".pending"
+FORMAT = "ilc_pin session 1"
+
+
+class SessionError(IlcError):
+    """A session folder cannot be used as asked (another config, not started, stopped)."""
+
+
+@dataclass
+class StepResult:
+    """What one step did. trial: the measured trial recorded (None for the first command);
+    stop_reason: the stop rule's verdict after it (None: keep learning); verdict: the
+    safety verdict of the next command (None when none was due); command: the file written
+    (None: no command); iteration: the trial the command is for."""
+
+    directory: Path
+    trial: Trial | None = None
+    measured: str | None = None
+    best_J: float | None = None
+    best_trial: int | None = None
+    stop_reason: str | None = None
+    verdict: Verdict | None = None
+    command: Path | None = None
+    iteration: int | None = None
+    extra_files: list[Path] = field(default_factory=list)
+    alignment: dict[str, Any] | None = None
+    warnings: list[str] = field(default_factory=list)
+    refused_start: str | None = None
+    source: str | None = None
+    unchanged: bool = False
+
+    @property
+    def refused(self) -> bool:
+        """True when the step was refused by the safety gate (exit code 3); nothing written."""
+        return self.refused_start is not None or (self.verdict is not None
+                                                  and not self.verdict.ok)
+
+    def lines(self) -> list[str]:
+        out: list[str] = []
+        if self.trial is not None:
+            best = ("" if self.best_trial is None else
+                    f"; best J = {_fmt(self.best_J)} (trial {self.best_trial})")
+            out.append(f"trial {self.trial.index} ({self.measured}): J = {_fmt(self.trial.J)} "
+                       f"rad^2{best}")
+            if self.alignment:
+                out.append("alignment: " + _alignment_text(self.alignment))
+        out += [f"warning: {w}" for w in self.warnings]
+        if self.refused_start is not None:
+            out.append(f"safety: REFUSED, nothing recorded: {self.refused_start}")
+            return out
+        if self.trial is not None:
+            if self.stop_reason is None:
+                out.append("stop rule: keep learning")
+            elif self.command is None and self.verdict is None:
+                out.append(f"stop rule: {self.stop_reason}: no new command written"
+                           + (" (--force-next writes one)" if self.stop_reason != "diverged"
+                              else ""))
+            else:
+                out.append(f"stop rule: {self.stop_reason}; a next command was asked for")
+        if self.verdict is not None:
+            out.append(self.verdict.line())
+        elif self.trial is not None:
+            out.append("safety: no command due, nothing to check")
+        if self.command is not None:
+            also = ", ".join(p.name for p in self.extra_files)
+            out.append(f"command for trial {self.iteration}"
+                       + (f" ({self.source})" if self.source else "")
+                       + f": {self.command}" + (f" (also {also})" if also else ""))
+        elif self.unchanged and self.iteration is not None:
+            out.append(f"the command for trial {self.iteration} is pending: "
+                       f"{self.directory / 'command.npz'}; play it and record the trial")
+        return out
+
+
+def _fmt(x: float | None) -> str:
+    return "not finite" if x is None or not np.isfinite(x) else f"{x:.4e}"
+
+
+def _short(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.6f}" if abs(v) >= 1e4 else f"{v:.6g}"
+    return str(v)
+
+
+def _alignment_text(a: dict[str, Any]) -> str:
+    """One line: where the trial starts in the log, the delay, the log rate, velocity."""
+    known = {"start", "method", "delay", "delay_compensated", "log_rate_hz", "velocity"}
+    if not known <= set(a):
+        return ", ".join(f"{k} = {_short(v)}" for k, v in a.items())
+    text = (f"trial starts at log time {_short(float(a['start']))} s ({a['method']}), "
+            f"delay {1e3 * float(a['delay']):.2f} ms "
+            f"({'compensated' if a['delay_compensated'] else 'not compensated'}), "
+            f"log {float(a['log_rate_hz']):.1f} Hz, velocity {a['velocity']}")
+    if a.get("residual_rms") is not None:
+        text += f", RMS from q_ref {1e3 * float(a['residual_rms']):.3g} mrad"
+    return text
+
+
+# ---- the staged, committed write of one step --------------------------------------------
+
+class _Transaction:
+    """Files staged under DIR/.pending/<relative path>; `commit` writes the manifest (the
+    commit point) and moves them into place; `recover` finishes or discards one."""
+
+    def __init__(self, directory: Path) -> None:
+        self.dir = directory
+        self.stage = directory / PENDING
+        if self.stage.exists():
+            shutil.rmtree(self.stage)
+        self.stage.mkdir(parents=True)
+        self.ops: list[list[str]] = []
+
+    def path(self, rel: str) -> Path:
+        """Where to stage the file that will be DIR/rel (its folder exists)."""
+        self.ops.append(["move", rel])
+        p = self.stage / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        return p
+
+    def write_bytes(self, rel: str, data: bytes) -> None:
+        with open(self.path(rel), "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+
+    def write_npz(self, rel: str, arrays: dict[str, Any]) -> None:
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        self.write_bytes(rel, buf.getvalue())
+
+    def copy(self, rel: str, source: Path) -> None:
+        dst = self.path(rel)
+        if source.is_dir():
+            shutil.copytree(source, dst)
+        else:
+            shutil.copyfile(source, dst)
+
+    def delete(self, rel: str) -> None:
+        self.ops.append(["delete", rel])
+
+    def commit(self) -> None:
+        results.write_json(self.stage / "manifest.json", {"ops": self.ops})
+        _apply(self.dir)
+
+
+def _apply(directory: Path) -> None:
+    stage = directory / PENDING
+    ops = json.loads((stage / "manifest.json").read_text())["ops"]
+    for op, rel in ops:
+        src, dst = stage / rel, directory / rel
+        if op == "delete":
+            if dst.is_dir():
+                shutil.rmtree(dst)
+            else:
+                dst.unlink(missing_ok=True)
+            continue
+        if not src.exists():  # moved before an interruption
+            continue
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        if dst.is_dir():
+            shutil.rmtree(dst)
+        os.replace(src, dst)
+    (stage / "manifest.json").unlink()
+    shutil.rmtree(stage, ignore_errors=True)
+
+
+def recover(directory: Path) -> None:
+    """Finish a committed step (its manifest exists) or discard an uncommitted one."""
+    stage = Path(directory) / PENDING
+    if (stage / "manifest.json").is_file():
+        log.warning("finishing the interrupted step in %s", directory)
+        _apply(Path(directory))
+    elif stage.exists():
+        log.warning("discarding the unfinished step in %s", directory)
+        shutil.rmtree(stage)
+
+
+# ---- the session ----------------------------------------------------------------------
+
+class Session:
+    """A learning session in folder `directory` for one config (a path or a `Config`)."""
+
+    def __init__(self, config: str | Path | Config, directory: str | Path) -> None:
+        self.config = config if isinstance(config, Config) else load_config(config)
+        self.dir = Path(directory)
+        self.cache = LinearizationCache(self.dir)
+        self.experiment: Experiment = build_experiment(self.config, self.cache)
+        ex = self.experiment
+        if self.config.output.type != "joint":
+            raise SessionError("'output.type': a learning session needs a joint-space output "
+                               "(the command carries joint references); task-space outputs "
+                               "are learned in simulation with `ilc-pin run`")
+        self.loop = ex.loop
+        self.gate = SafetyGate(ex)
+        self.measured = MeasuredTrials.from_experiment(ex)
+        self.resolved = self.config.resolved()
+        self.nv = ex.robot.nv
+        self.names = ex.robot.joint_names
+
+    # ---- state on disk -----------------------------------------------------------------
+    def _state(self) -> dict[str, Any] | None:
+        path = self.dir / SESSION_FILE
+        if not path.is_file():
+            if (self.dir / "config.yaml").is_file():
+                raise SessionError(f"{self.dir} is a result folder of `ilc-pin run`, not a "
+                                   "session; give a new folder to --session (a finished run "
+                                   "can seed one with --seed)")
+            return None
+        try:
+            state = json.loads(path.read_text())
+        except (OSError, ValueError) as exc:
+            raise SessionError(f"cannot read {path}: {exc}") from exc
+        stored = yaml.safe_load((self.dir / "config.yaml").read_text())
+        if stored != self.resolved:
+            diff = sorted(k for k in set(stored) | set(self.resolved)
+                          if stored.get(k) != self.resolved.get(k))
+            raise SessionError(
+                f"{self.dir} is a session of another config (config.yaml differs in "
+                f"{', '.join(diff)}); continue it with the config it was started with, or "
+                "start a new session in another folder")
+        return state
+
+    def _trials(self, state: dict[str, Any]) -> list[Trial]:
+        return [results.read_trial(results.trial_path(self.dir, i))
+                for i in range(len(state["trials"]))]
+
+    def _u_of_command(self, i: int) -> np.ndarray:
+        with np.load(self.dir / "commands" / f"command_{i:04d}.npz") as z:
+            return self.experiment.channel.learned(z["command"], self.measured.q_ref)
+
+    # ---- commands ----------------------------------------------------------------------
+    def command_arrays(self, u_ff: np.ndarray, iteration: int) -> dict[str, Any]:
+        """The arrays of command.npz for learned signal u_ff (see the README)."""
+        ex, runner = self.experiment, self.experiment.runner
+        nv, m = self.nv, ex.output.m
+        Kp, Kv = robot_gains(self.config, nv, ex.feedback)
+        return {"t": runner.t[:-1].copy(), "command": ex.channel.command(u_ff, runner.r[:, :nv]),
+                "joint_names": np.array(self.names), "q0": runner.q0.copy(),
+                "v0": runner.v0.copy(), "channel": np.str_(ex.channel.type),
+                "iteration": np.int64(iteration), "q_ref": runner.r[:, :nv].copy(),
+                "v_ref": runner.r[:, m:m + nv].copy(), "Kp": Kp, "Kv": Kv}
+
+    def resampled(self, arrays: dict[str, Any], rate_hz: float) -> dict[str, Any]:
+        """The command at another rate: torque held over each sample (as the learner models
+        it), positions interpolated linearly; q_ref, v_ref interpolated."""
+        if not rate_hz > 0:
+            raise SessionError(f"--rate must be a positive rate in Hz, got {rate_hz}")
+        T, dt = self.config.time.T, self.config.time.dt
+        t_new = np.arange(int(np.floor(T * rate_hz + 1e-9))) / rate_hz
+        t_grid = np.arange(len(arrays["t"]) + 1) * dt
+        cmd = arrays["command"]
+        if self.experiment.channel.type == "torque":
+            idx = np.minimum((t_new / dt + 1e-9).astype(int), len(cmd) - 1)
+            new_cmd = cmd[idx]
+        else:
+            ext = np.vstack([cmd, cmd[-1:] + (arrays["q_ref"][-1] - arrays["q_ref"][-2])])
+            new_cmd = np.column_stack([np.interp(t_new, t_grid, ext[:, j])
+                                       for j in range(cmd.shape[1])])
+        t_ref = np.append(t_new, T)
+        ref = {k: np.column_stack([np.interp(t_ref, t_grid, arrays[k][:, j])
+                                   for j in range(self.nv)]) for k in ("q_ref", "v_ref")}
+        return arrays | {"t": t_new, "command": new_cmd} | ref
+
+    def _csv(self, arrays: dict[str, Any]) -> bytes:
+        buf = io.StringIO()
+        buf.write("t," + ",".join(self.names) + "\n")
+        np.savetxt(buf, np.column_stack([arrays["t"], arrays["command"]]), fmt="%.12g",
+                   delimiter=",")
+        return buf.getvalue().encode()
+
+    def _stage_command(self, tx: _Transaction, u_ff: np.ndarray, iteration: int,
+                       rate_hz: float | None) -> list[Path]:
+        arrays = self.command_arrays(u_ff, iteration)
+        base = f"commands/command_{iteration:04d}"
+        tx.write_npz(base + ".npz", arrays)
+        tx.write_bytes(base + ".csv", self._csv(arrays))
+        tx.write_npz("command.npz", arrays)
+        tx.write_bytes("command.csv", self._csv(arrays))
+        extra = [self.dir / "command.csv"]
+        if rate_hz is not None:
+            res = self.resampled(arrays, rate_hz)
+            name = f"command_{rate_hz:g}hz"
+            tx.write_npz(name + ".npz", res)
+            tx.write_bytes(name + ".csv", self._csv(res))
+            extra += [self.dir / (name + ".npz"), self.dir / (name + ".csv")]
+        return extra
+
+    def _summary(self, trials: list[Trial], reason: str) -> dict[str, Any]:
+        if not trials:
+            return {"iterations": 0, "J": [], "stop_reason": reason, "converged": False,
+                    "best_J": None, "best_trial": None, "phases": [], "session": True}
+        return self.loop.summary(trials, reason) | {"session": True}
+
+    # ---- seeding -------------------------------------------------------------------------
+    def seed_u_ff(self, run_dir: str | Path) -> np.ndarray:
+        """The best feedforward of a finished run, in this session's channel."""
+        run = results.load_run(run_dir)
+        best = run.summary.get("best_trial")
+        if best is None or best >= len(run.trials):
+            raise SessionError(f"--seed {run_dir}: the run has no finite trial to start from")
+        u = run.trials[best].u_ff
+        if u.shape != (self.config.time.N, self.nv):
+            raise SessionError(f"--seed {run_dir}: its feedforward has shape {u.shape}, this "
+                               f"config needs ({self.config.time.N}, {self.nv}) (same robot "
+                               "and time grid)")
+        try:
+            seed_cfg = parse_config(run.config)
+        except IlcError as exc:
+            raise SessionError(f"--seed {run_dir}: cannot read its config.yaml: {exc}") from exc
+        if seed_cfg.channel.type != self.config.channel.type:
+            raise SessionError(f"--seed {run_dir}: it learned a {seed_cfg.channel.type} "
+                               f"signal, this session's channel is {self.config.channel.type}; "
+                               "seed from a run of a config with the same channel")
+        if self.config.channel.type == "torque":
+            was = "gravity" in seed_cfg.channel.robot_compensates
+            now = "gravity" in self.config.channel.robot_compensates
+            if was != now:  # learned input minus the model terms the robot compensates
+                robot = self.experiment.robot
+                data = robot.model.createData()
+                g = np.array([pin.computeGeneralizedGravity(robot.model, data, q)
+                              for q in self.measured.q_ref[:-1]])
+                u = u + g * ((1.0 if was else 0.0) - (1.0 if now else 0.0))
+        return np.array(u, float)
+
+    # ---- the steps -----------------------------------------------------------------------
+    def step(self, measured: str | Path | Any | None = None, *, seed: str | Path | None = None,
+             clip: bool = False, force_next: bool = False, rate_hz: float | None = None
+             ) -> StepResult:
+        """Without `measured`: write the first command (zero, learning.initial_u_ff, or the
+        best feedforward of the finished run `seed`); on a started session, report the
+        pending command (with force_next after the stop rule fired: write the next one).
+        With `measured` (a file or a `MeasuredLog`): record it as the trial of the pending
+        command, learn, and write the next command unless the stop rule says stop
+        (force_next writes one anyway). Refused by the safety gate: nothing is written."""
+        self.dir.mkdir(parents=True, exist_ok=True)
+        with folder_lock(self.dir, "step"):
+            recover(self.dir)
+            if measured is None:
+                return self._start(seed, clip, force_next, rate_hz)
+            if seed is not None:
+                raise SessionError("--seed starts a session; give it without --measured")
+            return self._record(measured, clip, force_next, rate_hz)
+
+    def _start(self, seed: str | Path | None, clip: bool, force_next: bool,
+               rate_hz: float | None) -> StepResult:
+        state = self._state()
+        if state is not None:
+            if seed is not None:
+                raise SessionError(f"{self.dir} is already a started session; --seed only "
+                                   "starts a new one (give another --session folder)")
+            pending = state["pending"]
+            if pending is not None or not force_next:
+                res = StepResult(self.dir, iteration=pending, unchanged=True,
+                                 stop_reason=state.get("stop_reason"))
+                if pending is None:
+                    res.warnings.append(f"the session stopped ({state.get('stop_reason')}); "
+                                        "no command is pending (--force-next writes one)")
+                return res
+            trials = self._trials(state)
+            return self._next(state, trials, None, clip, rate_hz, forced=True)
+        if any(p.name != ".lock" for p in self.dir.iterdir()):
+            raise SessionError(f"{self.dir} is not empty and not a session; start a session in "
+                               "a new or empty folder")
+        if seed is not None:
+            u0, source = self.seed_u_ff(seed), f"seeded from {seed}"
+        elif self.config.learning.initial_u_ff is not None:
+            u0, source = self.loop.initial_u_ff(), "learning.initial_u_ff"
+        else:
+            u0, source = self.loop.initial_u_ff(), "zero"
+        u, verdict = self.gate.gate(u0, None, None, clip)
+        res = StepResult(self.dir, verdict=verdict, iteration=0, source=source)
+        if u is None:
+            return res
+        state = {"format": FORMAT, "channel": self.config.channel.type, "pending": 0,
+                 "stop_reason": None, "trials": [],
+                 "commands": [{"iteration": 0, "phase": self.loop.phases[0].name,
+                               "file": "commands/command_0000.npz", "source": source,
+                               "safety": verdict.to_dict()}]}
+        tx = _Transaction(self.dir)
+        results.write_config(tx.stage, self.resolved)
+        tx.ops.append(["move", "config.yaml"])
+        res.extra_files = self._stage_command(tx, u, 0, rate_hz)
+        results.write_json(tx.path("summary.json"), self._summary([], "running"))
+        results.write_json(tx.path(SESSION_FILE), state)
+        self._stage_cache(tx)
+        tx.commit()
+        res.command = self.dir / "command.npz"
+        return res
+
+    def _read_log(self, measured: str | Path | Any) -> tuple[Any, str | None, str]:
+        from ilc_pin.io.measured import file_digest, read_measured
+
+        if isinstance(measured, (str, Path)):
+            path = Path(measured)
+            log_ = read_measured(path, self.names, self.config.measurement.topic)
+            return log_, file_digest(path), path.name
+        return measured, None, str(getattr(measured, "source", "log"))
+
+    def _record(self, measured: str | Path | Any, clip: bool, force_next: bool,
+                rate_hz: float | None) -> StepResult:
+        from ilc_pin.errors import MeasuredDataError
+
+        state = self._state()
+        if state is None:
+            raise SessionError(f"{self.dir} holds no session yet: start it with `ilc-pin step "
+                               "CONFIG --session DIR` (without --measured), play the command "
+                               "it writes, then give the recorded trial")
+        pending = state["pending"]
+        if pending is None:
+            raise SessionError(f"the session in {self.dir} stopped "
+                               f"({state.get('stop_reason')}) and wrote no command, so there "
+                               "is no trial to record; `ilc-pin step CONFIG --session DIR "
+                               "--force-next` writes one")
+        log_, digest, name = self._read_log(measured)
+        for entry in state["trials"]:
+            if digest is not None and entry["measured"].get("sha256") == digest:
+                raise MeasuredDataError(
+                    f"{name} was already recorded as trial {entry['index']} (same sha256 as "
+                    f"{entry['measured']['name']}); each trial is recorded once: give the log "
+                    f"of the trial played with the pending command ({self.dir / 'command.npz'})")
+        trials = self._trials(state)
+        u_ff = self._u_of_command(pending)
+        phase = state["commands"][pending]["phase"]
+        before = trials[-1] if trials else None
+        q_pred = self.gate.predict(u_ff, before, before.u_ff if before else None)[1]
+        trial, alignment = self.measured.trial(pending, u_ff, log_, phase,
+                                               getattr(log_, "command_t0", None), q_pred)
+        align_dict = alignment.to_dict() if hasattr(alignment, "to_dict") else dict(alignment)
+        err, j = start_error(trial, self.experiment.runner.q0)
+        warnings = []
+        s = self.config.safety
+        start_text = (f"the measured trial starts {err:.4g} rad from q0 at joint "
+                      f"{self.names[j]} (tolerance {s.start_tolerance:g} rad); ILC assumes "
+                      "the same start every trial: home the robot to q0 (command.npz) first")
+        if err > s.start_tolerance:
+            if s.start_strict:
+                return StepResult(self.dir, trial, name, alignment=align_dict,
+                                  refused_start=start_text)
+            warnings.append(start_text)
+        trials.append(trial)
+        entry = {"index": pending, "J": results.finite_or_none(trial.J),
+                 "measured": {"name": name, "sha256": digest,
+                              "file": str(measured) if isinstance(measured, (str, Path))
+                              else None},
+                 "alignment": align_dict,
+                 "start_error": {"rad": err, "joint": self.names[j]}}
+        copy = None
+        if isinstance(measured, (str, Path)):
+            src = Path(measured)
+            copy = f"measured/trial_{pending:04d}" + ("" if src.is_dir() else src.suffix.lower())
+            entry["measured"]["copy"] = copy
+        state = dict(state, trials=state["trials"] + [entry])
+        return self._next(state, trials, (measured, copy, name, align_dict, warnings), clip,
+                          rate_hz, forced=force_next)
+
+    def _next(self, state: dict[str, Any], trials: list[Trial], recorded: tuple | None,
+              clip: bool, rate_hz: float | None, forced: bool) -> StepResult:
+        """Decide, learn, gate and commit after `trials` (the last one new if `recorded`)."""
+        last = trials[-1]
+        reason, _ = self.loop.decide(trials)
+        finite = [t.J if np.isfinite(t.J) else np.inf for t in trials]
+        best_i = int(np.argmin(finite))
+        res = StepResult(self.dir, last if recorded else None,
+                         recorded[2] if recorded else None,
+                         results.finite_or_none(trials[best_i].J), best_i, reason)
+        if recorded:
+            res.alignment, res.warnings = recorded[3], recorded[4]
+        u_next = phase = None
+        if reason is None or forced:
+            if reason == "diverged" and not np.isfinite(last.J):
+                raise SessionError("the last trial is not finite; no command can be learned "
+                                   "from it")
+            try:
+                phase, u_next = self.loop.next_input(trials)
+            except LinearizationError as exc:
+                reason, res.stop_reason = "linearization_failed", "linearization_failed"
+                res.warnings.append(str(exc))
+        if u_next is not None:
+            u_last = last.u_ff
+            u_next, res.verdict = self.gate.gate(u_next, last, u_last, clip)
+            if u_next is None:
+                return res  # refused: nothing written
+        iteration = len(trials)
+        tx = _Transaction(self.dir)
+        if recorded:
+            measured, copy, *_ = recorded
+            results.write_trial(tx.stage, last)
+            tx.ops.append(["move", f"trials/trial_{last.index:04d}.npz"])
+            if copy is not None:
+                tx.copy(copy, Path(measured))
+        commands = list(state["commands"])
+        if u_next is not None:
+            res.extra_files = self._stage_command(tx, u_next, iteration, rate_hz)
+            commands.append({"iteration": iteration, "phase": phase,
+                             "file": f"commands/command_{iteration:04d}.npz",
+                             "source": "update" + (" (forced)" if reason else ""),
+                             "safety": res.verdict.to_dict() if res.verdict else None})
+            res.command, res.iteration, res.source = (self.dir / "command.npz", iteration,
+                                                      "forced" if reason else None)
+        else:
+            for rel in ("command.npz", "command.csv"):
+                tx.delete(rel)
+        stop = None if u_next is not None else reason
+        state = dict(state, commands=commands, pending=iteration if u_next is not None else None,
+                     stop_reason=stop)
+        results.write_json(tx.path("summary.json"),
+                           self._summary(trials, stop or "running"))
+        results.write_json(tx.path(SESSION_FILE), state)
+        self._stage_cache(tx)
+        tx.commit()
+        return res
+
+    def _stage_cache(self, tx: _Transaction) -> None:
+        """The frozen linearizations computed (not read) when this session was opened."""
+        for rel, data in self.cache.pending.items():
+            tx.write_bytes(rel, data)
+        self.cache.pending = {}
+
+
+def load_session(directory: str | Path) -> dict[str, Any]:
+    """session.json of a session folder (ResultsError if there is none)."""
+    path = Path(directory) / SESSION_FILE
+    if not path.is_file():
+        raise ResultsError(f"{directory} is not a learning session (no {SESSION_FILE})")
+    return dict(json.loads(path.read_text()))

@@ -1,0 +1,115 @@
+"""The compiled loops of the norm-optimal update (linearize.cpp): the RK4 step Jacobians
+along a trial and the Riccati sweep (its trial-independent gains, and their application
+to a trial's error).
+
+The Python functions stay the reference and the fallback:
+`ilc_pin.learning.linearization.Linearizer._rk4_jacobians` and
+`ilc_pin.learning.norm_optimal.riccati_gains_python`, `riccati_apply_python`. Built like the rollout (on first use, or by
+`python -m ilc_pin.sim.fast`, into the same cache); unavailable (no compiler, ILC_PIN_FAST=0)
+means the Python path, with the reason logged once.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from types import ModuleType
+
+import numpy as np
+import pinocchio as pin
+
+from ilc_pin.sim.fast import enabled
+from ilc_pin.sim.fast.build import LINEARIZE, BuildError, import_built
+
+log = logging.getLogger(__name__)
+
+#: Threads for the Jacobians (samples are independent, each thread does its own share):
+#: the CPUs this process may use, at most 4. Total CPU time stays that of one thread.
+THREADS = max(1, min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+                     else (os.cpu_count() or 1)))
+
+_module: ModuleType | None = None
+_failure: str | None = None
+
+
+def available() -> bool:
+    """True if enabled (ILC_PIN_FAST) and the module is built (building it now if needed)."""
+    if not enabled():
+        return False
+    try:
+        _load()
+    except BuildError:
+        return False
+    return True
+
+
+def _load() -> ModuleType:
+    global _module, _failure
+    if _module is not None:
+        return _module
+    if _failure is not None:
+        raise BuildError(_failure)
+    try:
+        module = import_built(LINEARIZE)
+    except BuildError as exc:
+        _failure = f"compiled norm-optimal update unavailable, using the Python path: {exc}"
+        from ilc_pin.sim.fast import notice
+
+        # without a compiler the rollout's notice has said it already (once per machine)
+        (log.info if notice.shown() else log.warning)("%s", _failure)
+        raise BuildError(_failure) from exc
+    _module = module
+    return module
+
+
+def _array(x: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=np.float64)
+
+
+def step_jacobians(model: pin.Model, q: np.ndarray, v: np.ndarray, u: np.ndarray,
+                   damping: np.ndarray, dt: float, substeps: int = 1,
+                   threads: int = THREADS) -> tuple[np.ndarray, np.ndarray]:
+    """d x_{k+1} / d x_k and d x_{k+1} / d u_k, shapes (N, 2nv, 2nv) and (N, 2nv, nv), of
+    `substeps` RK4 steps of dt / substeps of v_dot = ABA(q, v, u - F v) from each (q_k, v_k)
+    with u_k held; q, v, u: (N, nv). Needs nq == nv. threads: samples split over that many
+    threads. Raises BuildError if the compiled module is unavailable."""
+    if model.nq != model.nv:
+        raise ValueError(f"the compiled Jacobians need nq == nv, got nq={model.nq}, "
+                         f"nv={model.nv}")
+    module = _load()
+    u = _array(u)
+    N, nv = u.shape
+    A, B = np.empty((N, 2 * nv, 2 * nv)), np.empty((N, 2 * nv, nv))
+    module.step_jacobians_into(model, _array(q), _array(v), u, _array(damping), float(dt),
+                               int(substeps), int(threads), A, B)
+    return A, B
+
+
+def riccati_gains(A: np.ndarray, B: np.ndarray, C: np.ndarray, Q: np.ndarray,
+                  R: np.ndarray, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`norm_optimal.riccati_gains_python` compiled: (K, L), shapes (N, nv, nx) and
+    (N, nv, nv), from A (N, nx, nx), B (N, nx, nv), C (N+1, ny, nx), Q (ny, ny), R, S
+    (nv, nv). Raises BuildError if the module is unavailable."""
+    module = _load()
+    N, nx, nv = np.shape(B)
+    K, L = np.empty((N, nv, nx)), np.empty((N, nv, nv))
+    module.riccati_gains_into(*(_array(x) for x in (A, B, C, Q, R, S)), K, L)
+    return K, L
+
+
+def riccati_apply(A: np.ndarray, B: np.ndarray, C: np.ndarray, Q: np.ndarray, S: np.ndarray,
+                  K: np.ndarray, L: np.ndarray, e: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """`norm_optimal.riccati_apply_python` compiled: du, shape (N, nv), from the
+    linearization, Q, S, the gains (K, L) of `riccati_gains`, e = e_1..e_N (N, ny) and the
+    current feedforward u (N, nv). Raises BuildError if the module is unavailable."""
+    module = _load()
+    du = np.empty(np.shape(u))
+    module.riccati_apply_into(*(_array(x) for x in (A, B, C, Q, S, K, L, e, u)), du)
+    return du
+
+
+def riccati(A: np.ndarray, B: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray,
+            S: np.ndarray, e: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """`norm_optimal.riccati_python` compiled (`riccati_gains`, then `riccati_apply`): du,
+    shape (N, nv). Raises BuildError if the module is unavailable."""
+    return riccati_apply(A, B, C, Q, S, *riccati_gains(A, B, C, Q, R, S), e, u)
