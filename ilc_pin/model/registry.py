@@ -41,7 +41,8 @@ class RegistryEntry:
     """A robot by name. urdf: path below example-robot-data's `robots/` folder (or below
     the repository's `robots/` for `local` entries); locked_joints: joints locked by
     default; active_joints: if given, every other joint is locked instead; end_effector:
-    the tool frame ("" : the tip of the moving chain); floating: the robot has a floating
+    the tool frame ("" : the tip of the moving chain); tcp: the tool centre point frame,
+    where the URDF has one (the viewer traces it); floating: the robot has a floating
     base in reality (it is loaded fixed here)."""
 
     urdf: str
@@ -50,6 +51,7 @@ class RegistryEntry:
     active_joints: tuple[str, ...] = ()
     floating: bool = False
     local: bool = False
+    tcp: str = ""
 
 
 _ARM = tuple(f"arm_{i}_joint" for i in range(1, 8))
@@ -65,7 +67,7 @@ HAND_WRITTEN: dict[str, RegistryEntry] = {
     "panda": RegistryEntry(
         "panda_description/urdf/panda.urdf",
         locked_joints=("panda_finger_joint1", "panda_finger_joint2"),
-        end_effector="panda_hand"),
+        end_effector="panda_hand", tcp="panda_hand_tcp"),
     "xarm7": RegistryEntry("xarm_description/urdf/xarm7.urdf", end_effector="link_eef"),
     "kinova": RegistryEntry("kinova_description/robots/kinova.urdf",
                             end_effector="j2s6s200_end_effector"),

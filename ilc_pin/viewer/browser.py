@@ -1,4 +1,4 @@
-"""Headless Chromium for replay pages (screenshots, tests), through Playwright.
+"""Headless Chromium for replay pages (screenshots, tests, the benchmark), via Playwright.
 
 Uses the system browser (`CHROMIUM`, Debian's /usr/bin/chromium): Playwright's own browser
 download is never needed. WebGL runs on SwiftShader. Playwright is imported lazily.
@@ -7,7 +7,6 @@ download is never needed. WebGL runs on SwiftShader. Playwright is imported lazi
 from __future__ import annotations
 
 import os
-import time
 from pathlib import Path
 from typing import Any
 
@@ -29,30 +28,11 @@ def launch(playwright: Any) -> Any:
                                       args=CHROMIUM_ARGS)
 
 
-def wait_static(page: Any, timeout_s: float = 30.0) -> None:
-    """Wait until an exported replay page has applied its scene, then pause it at t = 0."""
-    page.wait_for_function("() => document.body && document.body.dataset.ready === '1'",
-                           timeout=timeout_s * 1000)
-    settle(page)
-
-
-def wait_live(page: Any, n_messages: int, timeout_s: float = 30.0) -> None:
-    """Wait until the live page has received `n_messages` scene messages and they stopped
-    coming (meshcat shows no other sign of being ready), then pause it at t = 0."""
-    page.wait_for_function(f"() => window.viewer && viewer.num_messages_received >= {n_messages}",
-                           timeout=timeout_s * 1000)
-    last, stable_since = -1, time.monotonic()
-    while time.monotonic() - stable_since < 0.3:
-        count = page.evaluate("() => viewer.num_messages_received")
-        if count != last:
-            last, stable_since = count, time.monotonic()
-        time.sleep(0.05)
-    settle(page)
-
-
-def settle(page: Any) -> None:
-    """Pause the animation and let two frames render."""
-    page.evaluate("() => { viewer.animator.pause(); viewer.animator.seek(0); }")
+def wait_ready(page: Any, timeout_s: float = 30.0) -> None:
+    """Wait until the replay page is drawn and interactive (`ilcViewer.ready`), then
+    until it has rendered two more animation frames."""
+    page.wait_for_function("() => window.ilcViewer && ilcViewer.ready === true",
+                           timeout=timeout_s * 1000, polling=50)
     next_frames(page)
 
 
@@ -61,26 +41,18 @@ def next_frames(page: Any, n: int = 2) -> None:
                   "requestAnimationFrame(() => step(k - 1)) : done(); step(n); })", n)
 
 
-def seek(page: Any, t: float) -> None:
-    """Show animation time t [s] (paused)."""
-    page.evaluate("(t) => { viewer.animator.pause(); viewer.animator.seek(t); "
-                  "viewer.set_dirty(); }", t)
-    next_frames(page)
-
-
-def set_visible(page: Any, path: str, visible: bool) -> None:
-    """Show or hide a scene node by meshcat path ("/meshcat/ilc/robot")."""
-    parts = [p for p in path.split("/") if p]
-    page.evaluate("([parts, v]) => { viewer.set_property(parts, 'visible', v); "
-                  "viewer.set_dirty(); }", [parts, visible])
+def seek(page: Any, t: float, iteration: int | None = None) -> None:
+    """Pause the page at trial time t [s] (of `iteration`, if given)."""
+    if iteration is not None:
+        page.evaluate("(i) => ilcViewer.show(i)", iteration)
+    page.evaluate("(t) => ilcViewer.seek(t)", t)
     next_frames(page)
 
 
 def screenshot_page(html_path: str | Path, png_path: str | Path, t: float | None = None,
-                    size: tuple[int, int] = (1280, 800), scale: float = 1.0,
-                    hide: tuple[str, ...] = ()) -> Path:
-    """Open an exported replay page and save a PNG at animation time t [s] (None: t = 0),
-    with the scene nodes `hide` (e.g. "/Grid") hidden."""
+                    iteration: int | None = None, size: tuple[int, int] = (1400, 820),
+                    scale: float = 1.0) -> Path:
+    """Open an exported replay page and save a PNG at trial time t [s] of `iteration`."""
     from playwright.sync_api import sync_playwright
 
     png_path = Path(png_path)
@@ -91,10 +63,8 @@ def screenshot_page(html_path: str | Path, png_path: str | Path, t: float | None
             page = browser.new_page(viewport={"width": size[0], "height": size[1]},
                                     device_scale_factor=scale)
             page.goto(Path(html_path).resolve().as_uri())
-            wait_static(page)
-            for path in hide:
-                set_visible(page, path, False)
-            seek(page, 0.0 if t is None else t)
+            wait_ready(page)
+            seek(page, 0.0 if t is None else t, iteration)
             page.screenshot(path=str(png_path))
         finally:
             browser.close()

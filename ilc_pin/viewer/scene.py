@@ -84,7 +84,7 @@ def load_replay(directory: str | Path, iterations: str | Sequence[int | str] | N
     r = run.trials[chosen[-1]].r
     q0 = segments[0].q[0]
     if out_type == "joint":
-        q_ref = _joint_reference(r, robot)
+        q_ref = joint_reference(r, robot)
         ref_path = fk_path(robot, q_ref, frame)
     else:
         q_ref = None
@@ -112,9 +112,12 @@ def run_robot(run: Run) -> Robot:
 
 
 def end_effector_frame(robot: Robot) -> str:
-    """The registry's tool frame, else a frame named like one, else the tip of the moving
-    chain (never a frame of a locked branch, such as a locked leg's foot)."""
+    """The registry's tool centre point (e.g. panda_hand_tcp), else its tool frame, else a
+    frame named like one, else the tip of the moving chain (never a frame of a locked
+    branch, such as a locked leg's foot)."""
     e = entry(robot.name)
+    if e is not None and e.tcp and e.tcp in robot.frame_names:
+        return e.tcp
     if e is not None and e.end_effector:
         return e.end_effector
     for name in EE_FRAME_GUESSES:
@@ -137,7 +140,7 @@ def task_reference_path(r: np.ndarray, axes: Sequence[str], start: np.ndarray) -
     return p
 
 
-def _joint_reference(r: np.ndarray, robot: Robot) -> np.ndarray:
+def joint_reference(r: np.ndarray, robot: Robot) -> np.ndarray:
     """The reference as configurations (N+1, nq): joint angles (nv each) made q."""
     m = r.shape[1] // 2
     if m != robot.nv:
