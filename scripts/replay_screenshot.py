@@ -2,10 +2,10 @@
 
     PYTHONPATH=. python scripts/replay_screenshot.py [--out docs/replay.png]
 
-Runs scripts/replay_screenshot.yaml (a UR5, about 1 s), exports its replay with
-`ilc_pin.viewer.export_html`, and photographs the page in headless Chromium (/usr/bin/chromium)
-halfway through the first shown iteration, when the arm lags its ghost the most. The grid
-is hidden: SwiftShader, the software WebGL used headless, draws it only partly.
+Runs scripts/replay_screenshot.yaml (a UR5, about 1 s), exports its replay page with
+`ilc_pin.viewer.export_html`, and photographs it in headless Chromium (/usr/bin/chromium)
+at --at of the shown iteration (by default halfway through the first one, when the arm
+lags its ghost the most).
 """
 
 from __future__ import annotations
@@ -19,9 +19,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
 from ilc_pin.learn import run_config  # noqa: E402
-from ilc_pin.viewer import replay_scene  # noqa: E402
+from ilc_pin.viewer import export_html, page_data  # noqa: E402
 from ilc_pin.viewer.browser import screenshot_page  # noqa: E402
-from ilc_pin.viewer.html import write_page  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,17 +31,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--at", type=float, default=0.5,
                         help="fraction of the first shown iteration to show (default 0.5)")
     parser.add_argument("--out", default=str(HERE.parent / "docs" / "replay.png"))
-    parser.add_argument("--size", default="1200x720", help="WIDTHxHEIGHT in pixels")
+    parser.add_argument("--iteration", type=int, default=None,
+                        help="the shown iteration to stop at (default: the first chosen)")
+    parser.add_argument("--size", default="1400x820", help="WIDTHxHEIGHT in pixels")
     args = parser.parse_args(argv)
     width, height = (int(v) for v in args.size.split("x"))
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(args.run) if args.run else run_config(
             Path(args.config), Path(tmp) / "run")[1]
-        scene = replay_scene(run, args.iterations)
-        page = write_page(scene, Path(tmp) / "replay.html")
-        t = scene.timeline.time_of(0, args.at * scene.replay.segments[0].T)
-        out = screenshot_page(page, args.out, t=t, size=(width, height), hide=("/Grid",))
-    print(f"wrote {out} (iterations {scene.replay.indices}, t = {t:.2f} s)")
+        page = export_html(run, Path(tmp) / "replay.html", args.iterations)
+        data = page_data(run, args.iterations)
+        shown = args.iteration if args.iteration is not None else min(data["initial"])
+        t = args.at * data["T"]
+        out = screenshot_page(page, args.out, t=t, iteration=shown, size=(width, height))
+    print(f"wrote {out} (iterations {data['initial']}, iteration {shown} at t = {t:.2f} s)")
     return 0
 
 

@@ -143,6 +143,39 @@ def _pages_of(item: pytest.Item) -> list[Any]:
     return [p for p in pages if any(p is q for q in _open_pages)]
 
 
+class ViewProcess:
+    """`python -m ilc_pin view ARGS` in a subprocess, read until it prints its URL; `stop()`
+    ends it by its pid (call it in a `finally`)."""
+
+    def __init__(self, *args: str) -> None:
+        import os
+        import subprocess
+        import sys
+
+        env = dict(os.environ, PYTHONPATH=str(ROOT))
+        self.proc = subprocess.Popen([sys.executable, "-m", "ilc_pin", "view", *args],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     text=True, env=env, cwd=ROOT)
+        self.lines: list[str] = []
+        try:
+            while not self.lines or not self.lines[-1].startswith("open "):
+                line = self.proc.stdout.readline()
+                assert line, f"view exited: {self.lines} {self.proc.stderr.read()}"
+                self.lines.append(line.strip())
+        except BaseException:
+            self.stop()
+            raise
+        self.url = self.lines[-1].split()[1]
+        self.port = int(self.url.split(":")[2].split("/")[0])
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(10)
+        self.proc.stdout.close()
+        self.proc.stderr.close()
+
+
 def process_running(pid: int) -> bool:
     """Whether pid is a live process (a zombie waiting to be reaped counts as gone)."""
     try:

@@ -1,16 +1,19 @@
-"""The replay in a real browser (headless Chromium), live from the meshcat server and from
-the exported HTML page, for a primitive-shape arm (planar_2link) and a mesh arm (UR5) in
-joint space, and a task-space run (planar_3link).
+"""The replay page in a real browser (headless Chromium): exported pages of a primitive-shape
+arm (planar_2link), a mesh arm (UR5) and a task-space run (planar_3link), and a live page
+that receives trials while they are written.
 
-Each page is loaded once per (robot, way of showing) and the checks below run on it; they
-compare screenshots with a part of the scene hidden and shown, and read node poses back
-from three.js to compare with Pinocchio's forward kinematics.
+The arm's drawn poses are read back from three.js and compared with Pinocchio's forward
+kinematics; controls are clicked as a user would; plots are checked on their canvases.
 """
 
 from __future__ import annotations
 
 import io
+import os
+import shutil
+import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Iterator
 from urllib.parse import urlparse
 
@@ -18,48 +21,37 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import process_running
-
+from conftest import ViewProcess
 from ilc_pin import viewer
+from ilc_pin.store.results import list_trials, read_trial, trial_path, write_json
 from ilc_pin.viewer import browser
-from ilc_pin.viewer.draw import ROBOT, ReplayScene, message_count
+from ilc_pin.viewer.scene import fk_path, joint_reference, run_robot
+from ilc_pin.viewer.runs import load_finished_run
 
 pytestmark = pytest.mark.browser
 
-CASES = [("planar_joint", "live"), ("planar_joint", "html"), ("ur5_joint", "live"),
-         ("ur5_joint", "html"), ("planar3_task", "html")]
+RUNS = ["planar_joint", "ur5_joint", "planar3_task"]
 CHANGED_LEVEL = 24  # a pixel changed if a channel moved by more than this (of 255)
+CURSOR_RGB = (0xd6, 0x00, 0x8f)
 
 
 @dataclass
 class Shown:
-    """A replay open in a browser page."""
+    """An exported replay open in a browser page."""
 
     page: Any
-    scene: ReplayScene
-    kind: str
+    run: Path
+    name: str
 
 
-@pytest.fixture(scope="module", params=CASES, ids=[f"{r}-{k}" for r, k in CASES])
+@pytest.fixture(scope="module", params=RUNS)
 def shown(request: pytest.FixtureRequest, made_run: Any, open_page: Any,
           tmp_path_factory: pytest.TempPathFactory) -> Iterator[Shown]:
-    run_name, kind = request.param
-    run = made_run(run_name)
-    if kind == "html":
-        out = viewer.export_html(run, tmp_path_factory.mktemp("html") / "replay.html")
-        page = open_page(out.as_uri(), offline=True)  # must work with no network at all
-        browser.wait_static(page)
-        yield Shown(page, viewer.replay_scene(run), kind)
-        return
-    live = viewer.show(run, port=7300)
-    try:
-        page = open_page(live.url)
-        browser.wait_live(page, message_count(live.scene.commands))
-        yield Shown(page, live.scene, kind)
-    finally:
-        pid = live.pid
-        live.close()
-    assert pid is not None and not process_running(pid), "the meshcat server outlived close()"
+    run = made_run(request.param)
+    out = viewer.export_html(run, tmp_path_factory.mktemp("html") / "replay.html")
+    page = open_page(out.as_uri(), offline=True, size=(1200, 760))  # no network at all
+    browser.wait_ready(page)
+    yield Shown(page, run, request.param)
 
 
 def _shot(page: Any) -> np.ndarray:
@@ -72,85 +64,241 @@ def _changed(a: np.ndarray, b: np.ndarray) -> int:
     return int((np.abs(a - b).max(axis=2) > CHANGED_LEVEL).sum())
 
 
-def _hidden_difference(page: Any, path: str) -> int:
-    """Changed pixels between the scene with and without the node at `path`."""
-    shown = _shot(page)
-    browser.set_visible(page, path, False)
-    hidden = _shot(page)
-    browser.set_visible(page, path, True)
-    return _changed(shown, hidden)
+def _hidden_difference(page: Any, what: str) -> int:
+    """Changed pixels between the scene with and without `what` (robot, ghost, ...)."""
+    before = _shot(page)
+    page.evaluate("(w) => ilcViewer.setVisible(w, false)", what)
+    browser.next_frames(page)
+    after = _shot(page)
+    page.evaluate("(w) => ilcViewer.setVisible(w, true)", what)
+    browser.next_frames(page)
+    return _changed(before, after)
 
 
-def _mid_time(scene: ReplayScene, segment: int, fraction: float) -> float:
-    """An animation time on a frame, `fraction` of the way through segment `segment`."""
-    tl = scene.timeline
-    t = tl.time_of(segment, fraction * scene.replay.segments[segment].T)
-    return round(t * tl.fps) / tl.fps
+def _state(page: Any) -> dict[str, Any]:
+    return page.evaluate("() => ilcViewer.state()")
 
 
-def test_the_robot_is_drawn(shown: Shown) -> None:
-    browser.seek(shown.page, _mid_time(shown.scene, 0, 0.5))
-    assert _hidden_difference(shown.page, shown.scene.robot_path) > 1000
+# ---- the 3-D replay ----------------------------------------------------------------------
+
+def test_the_page_requests_nothing_but_itself(shown: Shown) -> None:
+    for url in shown.page.requests:
+        assert url == shown.page.url or urlparse(url).scheme in ("data", "blob"), url
 
 
-def test_the_reference_and_every_traced_path_are_drawn(shown: Shown) -> None:
-    browser.seek(shown.page, 0.0)
-    assert _hidden_difference(shown.page, shown.scene.reference_path) > 150
-    for path in shown.scene.trace_paths:
-        assert _hidden_difference(shown.page, path) > 30, path  # a trial may barely move
-
-
-def test_the_ghost_arm_is_drawn_for_a_joint_space_run_only(shown: Shown) -> None:
-    if shown.scene.replay.output_type == "task":
-        assert shown.scene.ghost_path is None
-        return
-    assert shown.scene.ghost_path is not None
-    browser.seek(shown.page, _mid_time(shown.scene, 0, 0.5))
-    assert _hidden_difference(shown.page, shown.scene.ghost_path) > 500
-
-
-def test_two_animation_times_show_different_poses(shown: Shown) -> None:
-    times = [_mid_time(shown.scene, 0, 0.1), _mid_time(shown.scene, -1, 0.7)]
-    shots = []
-    for t in times:
-        browser.seek(shown.page, t)
-        shots.append(_shot(shown.page))
-    assert _changed(*shots) > 1000
-
-
-def test_the_arm_is_where_forward_kinematics_puts_it(shown: Shown) -> None:
-    """At a frame time the browser's node poses equal Pinocchio's at that frame's q."""
-    scene, tl = shown.scene, shown.scene.timeline
-    robot = scene.replay.robot
+def test_the_arm_is_where_pinocchio_puts_it_at_every_shown_time(shown: Shown) -> None:
+    run = load_finished_run(shown.run)
+    robot = run_robot(run)
     geom = robot.visual_model()
     data, gdata = robot.model.createData(), geom.createData()
-    for frame in (3, tl.n_frames // 2, tl.n_frames - 1):
-        browser.seek(shown.page, frame / tl.fps)
-        q = scene.replay.segments[tl.segment[frame]].q[tl.sample[frame]]
+    drawn_names = shown.page.evaluate("() => ilcViewer.data.parts.map(p => p.name)")
+    objects = [geom.getGeometryId(n) for n in drawn_names]
+    stride = shown.page.evaluate("() => ilcViewer.data.stride")
+    for iteration, t in [(0, 0.0), (0, 0.21), (len(run.trials) - 1, 0.37)]:
+        browser.seek(shown.page, t, iteration)
+        state = _state(shown.page)
+        assert state["iteration"] == iteration and state["t"] == pytest.approx(t)
+        k = min(state["sample"] * stride, len(run.trials[iteration].t) - 1)
+        assert run.trials[iteration].t[k] <= t + 1e-6
+        q = run.trials[iteration].q[k]
         pin.forwardKinematics(robot.model, data, q)
         pin.updateGeometryPlacements(robot.model, data, geom, gdata)
-        for obj, placement in zip(geom.geometryObjects, gdata.oMg):
-            parts = ["meshcat", *f"{ROBOT}/visuals/{obj.name}".split("/")]
-            got = shown.page.evaluate("(p) => viewer.scene_tree.find(p).object.position"
-                                      ".toArray()", parts)
-            np.testing.assert_allclose(got, placement.translation, atol=1e-4)
+        poses = shown.page.evaluate("() => ilcViewer.partPoses()")
+        for pose, g in zip(poses, objects):
+            drawn = np.array(pose).reshape(4, 4).T  # three.js matrices are column-major
+            np.testing.assert_allclose(drawn, gdata.oMg[g].homogeneous, atol=2e-5)
+        marker = shown.page.evaluate("() => ilcViewer.marker()")
+        frame = shown.page.evaluate("() => ilcViewer.data.frame")
+        np.testing.assert_allclose(marker, fk_path(robot, q[None], frame)[0], atol=2e-5)
 
 
-def test_the_animation_controls_are_there(shown: Shown) -> None:
-    duration = shown.page.evaluate("() => viewer.animator.duration")
-    assert duration == pytest.approx(shown.scene.timeline.duration, abs=1e-6)
-    names = shown.page.evaluate("() => Array.from(document.querySelectorAll('.dg "
-                                ".property-name')).map(e => e.textContent)")
-    assert {"play", "pause", "time"} <= set(names)
+def test_the_ghost_arm_follows_the_reference_joints_in_joint_space_runs_only(shown: Shown) -> None:
+    run = load_finished_run(shown.run)
+    ghost = shown.page.evaluate("() => ilcViewer.ghostPoses()")
+    if shown.name == "planar3_task":
+        assert ghost is None
+        return
+    robot = run_robot(run)
+    browser.seek(shown.page, 0.3, 0)
+    k = _state(shown.page)["sample"] * shown.page.evaluate("() => ilcViewer.data.stride")
+    q_ref = joint_reference(run.trials[0].r, robot)[k]
+    geom = robot.visual_model()
+    data, gdata = robot.model.createData(), geom.createData()
+    pin.forwardKinematics(robot.model, data, q_ref)
+    pin.updateGeometryPlacements(robot.model, data, geom, gdata)
+    names = shown.page.evaluate("() => ilcViewer.data.parts.map(p => p.name)")
+    for pose, name in zip(shown.page.evaluate("() => ilcViewer.ghostPoses()"), names):
+        np.testing.assert_allclose(np.array(pose).reshape(4, 4).T,
+                                   gdata.oMg[geom.getGeometryId(name)].homogeneous, atol=2e-5)
+    assert _hidden_difference(shown.page, "ghost") > 500
 
 
-def test_the_page_loads_nothing_from_outside_the_machine(shown: Shown) -> None:
+def test_the_arm_the_reference_and_the_tool_marker_are_drawn(shown: Shown) -> None:
+    browser.seek(shown.page, 0.25, 0)
+    assert _hidden_difference(shown.page, "robot") > 1000
+    assert _hidden_difference(shown.page, "reference") > 150
+    assert _hidden_difference(shown.page, "marker") > 20
+
+
+def test_the_trace_grows_with_time_and_earlier_iterations_stay_whole(shown: Shown) -> None:
+    last = _state(shown.page)["trials"] - 1
+    counts = []
+    for t in (0.05, 0.2, 0.45):
+        browser.seek(shown.page, t, last)
+        counts.append(shown.page.evaluate("(i) => ilcViewer.traceDrawn(i)", last))
+    assert counts[0] < counts[1] < counts[2]
+    samples = shown.page.evaluate("() => ilcViewer.data.samples")
+    assert shown.page.evaluate("() => ilcViewer.traceDrawn(0)") == samples  # played before
+    browser.seek(shown.page, 0.2, 0)
+    assert shown.page.evaluate("(i) => ilcViewer.traceDrawn(i)", last) == 0  # not yet played
+
+
+# ---- the controls ------------------------------------------------------------------------
+
+def test_play_advances_the_time_and_pause_stops_it(shown: Shown) -> None:
     page = shown.page
-    assert page.requests, "no request was recorded at all"
-    for url in page.requests:
-        parsed = urlparse(url)
-        local = parsed.hostname in ("127.0.0.1", "localhost") and parsed.scheme in (
-            "http", "ws")
-        inline = parsed.scheme in ("data", "blob")
-        itself = shown.kind == "html" and url == page.url
-        assert local or inline or itself, f"the page requested {url}"
+    browser.seek(page, 0.0, 0)
+    page.click("#play")
+    page.wait_for_timeout(400)
+    assert _state(page)["playing"] and _state(page)["t"] > 0.02
+    page.click("#play")
+    t = _state(page)["t"]
+    page.wait_for_timeout(200)
+    assert not _state(page)["playing"] and _state(page)["t"] == t
+    assert page.inner_text("#clock") == f"t = {t:.2f} / {page.evaluate('() => ilcViewer.data.T'):.2f} s"
+
+
+def test_the_time_slider_sets_the_shown_time(shown: Shown) -> None:
+    page = shown.page
+    T = page.evaluate("() => ilcViewer.data.T")
+    page.fill("#time", "600")  # an input event, as a drag would send
+    assert _state(page)["t"] == pytest.approx(0.6 * T)
+    assert page.inner_text("#clock").startswith(f"t = {0.6 * T:.2f}")
+
+
+def test_the_speed_choice_changes_how_fast_time_runs(shown: Shown) -> None:
+    page = shown.page
+    rates = {}
+    for speed in ("0.25", "1"):
+        page.select_option("#speed", speed)
+        browser.seek(page, 0.0, 0)
+        page.click("#play")
+        start = time.monotonic()
+        page.wait_for_timeout(300)
+        t = _state(page)["t"]
+        page.click("#play")
+        rates[speed] = t / (time.monotonic() - start)
+    assert rates["0.25"] < 0.6 * rates["1"]
+
+
+def test_next_and_the_iteration_boxes_change_the_shown_iteration(shown: Shown) -> None:
+    page = shown.page
+    n = _state(page)["trials"]
+    page.evaluate("() => ilcViewer.choose([0, %d])" % (n - 1))
+    browser.seek(page, 0.1, 0)
+    page.click("#next")
+    assert _state(page)["iteration"] == n - 1
+    assert page.inner_text("#shown").startswith(f"iteration {n - 1} (J = ")
+    page.uncheck(f"#iterations input[data-i='{n - 1}']")
+    assert _state(page)["chosen"] == [0] and _state(page)["iteration"] == 0
+    page.check(f"#iterations input[data-i='{n - 1}']")
+    assert _state(page)["chosen"] == [0, n - 1]
+
+
+# ---- the plots ---------------------------------------------------------------------------
+
+def _cursor_columns(page: Any, name: str) -> list[int]:
+    """Canvas columns of plot `name` that hold the cursor colour."""
+    return page.evaluate("""([name, rgb]) => {
+        const u = ilcViewer.plots[name], c = u.ctx, w = c.canvas.width, h = c.canvas.height;
+        const img = c.getImageData(0, 0, w, h).data, cols = new Set();
+        for (let y = 0; y < h; y++) for (let x = 0; x < w; x++) {
+          const i = 4 * (y * w + x);
+          if (Math.abs(img[i] - rgb[0]) < 8 && Math.abs(img[i + 1] - rgb[1]) < 8 &&
+              Math.abs(img[i + 2] - rgb[2]) < 8) cols.add(x);
+        }
+        return Array.from(cols);
+    }""", [name, list(CURSOR_RGB)])
+
+
+def test_the_three_plots_are_drawn_with_their_series(shown: Shown) -> None:
+    page = shown.page
+    n = _state(page)["trials"]
+    m, nv = page.evaluate("() => [ilcViewer.data.m, ilcViewer.data.nv]")
+    series = page.evaluate("() => Object.fromEntries(Object.entries(ilcViewer.plots).map("
+                           "([k, u]) => [k, u.series.length]))")
+    chosen = len(_state(page)["chosen"])
+    assert series["J"] == 5  # x, J, tolerance, probes, shown
+    assert series["E"] == 1 + chosen * m
+    assert series["U"] >= 1 + nv
+    J = page.evaluate("() => ilcViewer.plots.J.data[1]")
+    assert len(J) == n
+    ink = page.evaluate("""() => Object.fromEntries(Object.entries(ilcViewer.plots).map(([k, u]) => {
+        const c = u.ctx, d = c.getImageData(0, 0, c.canvas.width, c.canvas.height).data;
+        let n = 0; for (let i = 0; i < d.length; i += 4) if (d[i + 3] > 0) n++;
+        return [k, n]; }))""")
+    assert all(v > 2000 for v in ink.values()), ink
+
+
+def test_the_error_and_command_plots_follow_the_time_cursor(shown: Shown) -> None:
+    page = shown.page
+    for t in (0.1, 0.4):
+        browser.seek(page, t, 0)
+        for name in ("E", "U"):
+            u_cursor = page.evaluate("(n) => ilcViewer.plots[n].ilcCursor", name)
+            assert u_cursor == pytest.approx(t)
+            x = page.evaluate("([n, t]) => Math.round(ilcViewer.plots[n].valToPos(t, 'x', true))",
+                              [name, t])
+            cols = _cursor_columns(page, name)
+            assert cols and min(abs(c - x) for c in cols) <= 2, (name, t, x, cols[:5])
+
+
+def test_the_J_plot_marks_the_shown_iteration(shown: Shown) -> None:
+    page = shown.page
+    n = _state(page)["trials"]
+    browser.seek(page, 0.0, n - 1)
+    shown_series = page.evaluate("() => ilcViewer.plots.J.data[4]")
+    assert [i for i, v in enumerate(shown_series) if v is not None] == [n - 1]
+    assert page.evaluate("() => ilcViewer.plots.J.ilcCursor") == n - 1
+    assert page.evaluate("() => ilcViewer.plots.J.scales.y.distr") == 3  # log scale
+
+
+# ---- live --------------------------------------------------------------------------------
+
+def test_a_live_page_shows_a_new_trial_within_a_second_and_says_why_the_run_stopped(
+        made_run: Any, open_page: Any, tmp_path: Path) -> None:
+    """Served by `ilc-pin view` in its own process, as a user runs it next to a run."""
+    source = made_run("planar_joint")
+    run = Path(shutil.copytree(source, tmp_path / "live"))
+    for path in list_trials(run)[2:]:
+        path.unlink()
+    write_json(run / "summary.json", {"stop_reason": "running", "J": [
+        read_trial(p).J for p in list_trials(run)]})
+    view = ViewProcess(str(run), "--port", "0")
+    try:
+        page = open_page(view.url, size=(1200, 760))
+        browser.wait_ready(page)
+        assert _state(page)["trials"] == 2
+        assert "running: 2 trials" in page.inner_text("#status")
+        for index in (2, 3):
+            staged = run / f"staged_{index}.npz"
+            shutil.copy(trial_path(source, index), staged)
+            landed = time.time()
+            os.replace(staged, trial_path(run, index))  # lands at once, as the writer does
+            page.wait_for_function(f"() => ilcViewer.shownAt({index}) !== null",
+                                   timeout=5000, polling=100)
+            shown_after = page.evaluate(f"() => ilcViewer.shownAt({index})") / 1000 - landed
+            timing = [round(x - landed, 3) for x in
+                      page.evaluate(f"() => ilcViewer.trialTiming({index})")]
+            assert 0 < shown_after < 1.0, f"poll sent, answered, drawn after: {timing}"
+        assert _state(page)["chosen"] == [0, 3]  # follows the latest trial
+        assert page.evaluate("() => ilcViewer.plots.J.data[1].length") == 4
+        write_json(run / "summary.json", {"stop_reason": "converged", "J": [
+            read_trial(p).J for p in list_trials(run)]})
+        page.wait_for_function("() => ilcViewer.state().status.startsWith('stopped')",
+                               timeout=3000, polling=50)
+        assert "stopped after 4 trials: converged (J fell below the tolerance)" in \
+            page.inner_text("#status")
+    finally:
+        view.stop()
+    assert view.proc.returncode is not None

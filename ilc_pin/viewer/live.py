@@ -1,10 +1,12 @@
 """The live replay server: one result folder on 127.0.0.1, read as it is written.
 
     GET /            the replay page (`page.py`) with every trial written so far
-    GET /poll?after=K  JSON {"trials": [trials with index > K], "status": {...}}
+    GET /poll?after=K&reason=R  JSON {"trials": [trials with index > K], "status": {...}}
 
-The page polls /poll every POLL_MS, so a trial shows within a second of its file landing,
-and the status line says when the run stopped and why (summary.json's stop_reason). The
+/poll is a long poll: it answers as soon as a trial after K has landed or the stop reason
+differs from R (JSON: "running", null) (the folder is looked at every WATCH_S), else after WAIT_S with nothing new;
+the page asks again at once. So a trial shows well within a second of its file landing, and
+the status line says when the run stopped and why (summary.json's stop_reason). The
 server runs in a thread of the calling process (`ilc-pin view`, or `viewer.show` in a
 notebook): nothing outlives that process. It answers only requests whose Host header names
 the loopback interface (127.0.0.1, localhost, [::1]), with an Origin, if any, on it too: a
@@ -17,6 +19,7 @@ import errno
 import json
 import logging
 import threading
+import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
@@ -29,7 +32,9 @@ from ilc_pin.viewer.page import page
 log = logging.getLogger(__name__)
 
 HOST = "127.0.0.1"
-POLL_MS = 250
+POLL_MS = 50
+WATCH_S = 0.05
+WAIT_S = 10.0
 LOOPBACK_NAMES = ("127.0.0.1", "localhost", "::1")
 PORT_TRIES = 100
 
@@ -73,6 +78,7 @@ class LiveServer:
         self.httpd = self._bind(port)
         self.port = int(self.httpd.server_address[1])
         self.thread: threading.Thread | None = None
+        self.stopping = threading.Event()  # ends waiting long polls
 
     @property
     def url(self) -> str:
@@ -103,6 +109,7 @@ class LiveServer:
         return self.thread is not None and self.thread.is_alive()
 
     def stop(self) -> None:
+        self.stopping.set()
         if self.thread is not None:
             self.httpd.shutdown()
             self.thread.join(5)
@@ -121,10 +128,17 @@ class LiveServer:
             data = self.feed.page_data()
         return page(data, {"poll_ms": POLL_MS}).encode("utf-8")
 
-    def poll(self, after: int) -> bytes:
-        with self.lock:
-            body = {"trials": self.feed.trials(after), "status": self.feed.status()}
-        return json.dumps(body, allow_nan=False).encode("utf-8")
+    def poll(self, after: int, reason: str | None, wait_s: float = WAIT_S) -> bytes:
+        """New trials and the status, once there is news or after wait_s [s]."""
+        deadline = time.monotonic() + wait_s
+        while True:
+            with self.lock:
+                trials, status = self.feed.trials(after), self.feed.status()
+            news = trials or json.dumps(status.get("stop_reason")) != reason
+            if news or time.monotonic() > deadline or self.stopping.is_set():
+                break
+            time.sleep(WATCH_S)
+        return json.dumps({"trials": trials, "status": status}, allow_nan=False).encode("utf-8")
 
 
 def _handler(server: LiveServer) -> type[BaseHTTPRequestHandler]:
@@ -139,8 +153,10 @@ def _handler(server: LiveServer) -> type[BaseHTTPRequestHandler]:
                 if parts.path == "/":
                     self._send(200, server.page(), "text/html; charset=utf-8")
                 elif parts.path == "/poll":
-                    after = int(parse_qs(parts.query).get("after", ["-1"])[0])
-                    self._send(200, server.poll(after), "application/json")
+                    query = parse_qs(parts.query)
+                    after = int(query.get("after", ["-1"])[0])
+                    reason = query.get("reason", [None])[0]
+                    self._send(200, server.poll(after, reason), "application/json")
                 else:
                     self._send(404, b"not found", "text/plain")
             except ValueError:

@@ -50,10 +50,19 @@
   }
 
   // ---- 3-D scene -------------------------------------------------------------------
-  var viewer = new MeshCat.Viewer(el("scene"));
+  function softwareGL() {  // SwiftShader, llvmpipe: no multisampling (it costs 4x a frame there)
+    try {
+      var gl = document.createElement("canvas").getContext("webgl"), ext = gl && gl.getExtension("WEBGL_debug_renderer_info");
+      var name = ext ? gl.getParameter(ext.UNMASKED_RENDERER_WEBGL) : "";
+      if (gl && gl.getExtension("WEBGL_lose_context")) gl.getExtension("WEBGL_lose_context").loseContext();
+      return /swiftshader|llvmpipe|software/i.test(name);
+    } catch (e) { return false; }
+  }
+  var renderer = new THREE.WebGLRenderer({ antialias: !softwareGL(), alpha: true });
+  el("scene").appendChild(renderer.domElement);
+  var viewer = new MeshCat.Viewer(el("scene"), true, renderer);
   window.viewer = viewer;
   if (viewer.gui) viewer.gui.domElement.style.display = "none";
-  viewer.renderer.shadowMap.enabled = false;  // meshcat's point-light shadows: 12 extra passes a frame
   viewer.set_property(["Background"], "top_color", [0.97, 0.97, 0.98]);
   viewer.set_property(["Background"], "bottom_color", [0.78, 0.81, 0.86]);
   var root = new THREE.Group();
@@ -178,8 +187,9 @@
     refGroup.add(m);
   }
   root.add(refGroup);
-  var marker = new THREE.Mesh(new THREE.SphereGeometry(2.6 * R, 16, 12),
-                              new THREE.MeshLambertMaterial({ color: MARKER }));
+  var marker = new THREE.Mesh(new THREE.SphereGeometry(3.2 * R, 16, 12),  // drawn over the arm
+                              new THREE.MeshBasicMaterial({ color: MARKER, depthTest: false, transparent: true }));
+  marker.renderOrder = 10;
   root.add(marker);
 
   var traces = {};      // trial index -> {mesh, n}
@@ -397,12 +407,16 @@
     S.t = 0;
     drawE(); drawU(); drawJ(); render();
   }
-  var last = null;
+  // Playback draws a frame only every `drawEvery` ms: on a software renderer (a frame of
+  // 100+ ms) drawing every frame would starve everything else, polling included.
+  var last = null, lastDraw = 0, drew = false, frameMs = 16, drawEvery = 0;
   function tick(now) {
     requestAnimationFrame(tick);
     if (last === null) { last = now; requestAnimationFrame(function () { times.firstFrame = performance.now(); }); }
-    var dt = Math.min((now - last) / 1000, 0.1);
+    if (drew) { frameMs = 0.8 * frameMs + 0.2 * (now - last); drawEvery = frameMs > 40 ? Math.min(2.5 * frameMs, 400) : 0; }
+    var dt = Math.min((now - last) / 1000, 0.5);
     last = now;
+    drew = false;
     if (!S.playing) return;
     if (S.holdUntil) {
       if (now < S.holdUntil) return;
@@ -413,6 +427,9 @@
       S.t += dt * S.speed;
       if (S.t >= D.T) { S.t = D.T; S.holdUntil = now + 1000 * HOLD_S; }
     }
+    if (now - lastDraw < drawEvery && !S.holdUntil) return;
+    lastDraw = now;
+    drew = true;
     render();
   }
 
@@ -450,21 +467,31 @@
   });
 
   // ---- live ------------------------------------------------------------------------
+  // Long polling, one request at a time: the server answers when there is news (or after a
+  // while with none); the next request follows POLL_MS later. An answer with nothing new
+  // only refreshes the status line (no redraw).
   function poll() {
-    fetch("poll?after=" + lastIndex(), { cache: "no-store" }).then(function (r) { return r.json(); })
+    var asked = performance.now();
+    fetch("poll?after=" + lastIndex() + "&reason=" + encodeURIComponent(JSON.stringify(status.stop_reason === undefined ? null : status.stop_reason)), { cache: "no-store" }).then(function (r) { return r.json(); })
       .then(function (data) {
-        var grew = false;
+        var grew = false, got = performance.now();
+        setTimeout(poll, LIVE.poll_ms);
         data.trials.forEach(function (t) { if (!trials[t.index]) { trials[t.index] = decode(t); grew = true; } });
         status = data.status || status;
-        if (grew) {
-          if (S.follow) { S.chosen = [0, lastIndex()].filter(function (v, i, a) { return a.indexOf(v) === i; }); S.pos = S.chosen.length - 1; S.t = 0; }
-          iterationList(); drawJ(); drawE(); drawU();
-        }
-        render();
         el("live").textContent = "live: polled " + new Date().toLocaleTimeString();
-      })
-      .catch(function () { el("live").textContent = "live: the server is gone (run `ilc-pin view` again)"; })
-      .then(function () { setTimeout(poll, LIVE.poll_ms); });
+        if (!grew) { el("status").textContent = statusText(); el("verdict").textContent = verdictText(current().index); return; }
+        if (S.follow) {
+          S.chosen = [0, lastIndex()].filter(function (v, i, a) { return a.indexOf(v) === i; });
+          S.pos = S.chosen.length - 1; S.t = 0; S.holdUntil = 0;
+        }
+        iterationList(); drawJ(); drawE(); drawU();
+        render();
+        var now = performance.now();
+        data.trials.forEach(function (t) { trials[t.index].shown = now; trials[t.index].timing = [asked, got, now]; });
+      }, function () {
+        el("live").textContent = "live: the server is gone (run `ilc-pin view` again)";
+        setTimeout(poll, 4 * LIVE.poll_ms);
+      });
   }
 
   // ---- start -----------------------------------------------------------------------
@@ -490,6 +517,9 @@
     show: function (i) { var p = S.chosen.indexOf(i); if (p < 0) choose(S.chosen.concat([i])); showPos(S.chosen.indexOf(i)); },
     choose: choose, pause: function () { S.playing = false; render(); },
     arrivals: function () { return trials.map(function (t) { return t.arrived; }); },
+    frameInfo: function () { return [frameMs, drawEvery]; },
+    trialTiming: function (i) { return trials[i] && trials[i].timing ? trials[i].timing.map(function (x) { return (performance.timeOrigin + x) / 1000; }) : null; },
+    shownAt: function (i) { return trials[i] && trials[i].shown ? performance.timeOrigin + trials[i].shown : null; },
     partPoses: function () { robot.group.updateMatrixWorld(true); return robot.nodes.map(function (n) { return n.matrix.toArray(); }); },
     ghostPoses: function () { if (!ghost) return null; ghost.group.updateMatrixWorld(true); return ghost.nodes.map(function (n) { return n.matrix.toArray(); }); },
     marker: function () { return marker.position.toArray(); },
