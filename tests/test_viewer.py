@@ -1,5 +1,5 @@
-"""The replay's content without a browser: which trials, which paths, which poses, and the
-errors for bad result folders and iteration lists."""
+"""What a replay shows, without a browser: which trials, which paths, which poses, where the
+camera looks from, and the errors for bad result folders and iteration lists."""
 
 from __future__ import annotations
 
@@ -17,9 +17,8 @@ import yaml
 from conftest import edit_config
 from ilc_pin.errors import ResultsError, RobotError
 from ilc_pin.store.results import list_trials, read_trial, trial_path, write_json, write_trial
-from ilc_pin.viewer import build_timeline, load_replay, parse_iterations
-from ilc_pin.viewer.draw import message_count
-from ilc_pin.viewer.geometry import frame_points, tube, view_direction
+from ilc_pin.viewer import load_replay, parse_iterations
+from ilc_pin.viewer.geometry import frame_points, view_direction
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -34,7 +33,8 @@ def _planar_tip(q: np.ndarray) -> np.ndarray:
 
 def test_import_ilc_pin_and_its_viewer_does_not_import_meshcat() -> None:
     code = ("import sys, ilc_pin, ilc_pin.viewer, ilc_pin.cli; ilc_pin.cli.build_parser(); "
-            "print(sorted(m for m in ('meshcat', 'playwright', 'zmq') if m in sys.modules))")
+            "print(sorted(m for m in ('meshcat', 'playwright', 'zmq', 'trimesh', "
+            "'fast_simplification') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=REPO, check=True).stdout
     assert out.strip() == "[]"
@@ -87,43 +87,6 @@ def test_a_diverged_trial_holds_its_last_finite_pose_and_its_trace_stops_there(
     seg = load_replay(planar, "1").segments[0]
     assert seg.diverged and len(seg.path) == 40
     np.testing.assert_array_equal(seg.q[40:], np.tile(q[39], (len(q) - 40, 1)))
-
-
-def test_the_timeline_plays_each_iteration_in_turn_at_the_chosen_speed(planar: Path) -> None:
-    replay = load_replay(planar, "0,2,3")
-    tl = build_timeline(replay, fps=30, speed=0.5, hold=0.4)
-    assert np.all(np.diff(tl.starts) == pytest.approx(0.5 / 0.5 + 0.4, abs=2 / 30))
-    assert list(np.unique(tl.segment)) == [0, 1, 2] and np.all(np.diff(tl.segment) >= 0)
-    first = tl.segment == 0
-    assert tl.sample[first][0] == 0 and tl.sample[first][-1] == 100
-    f = round(tl.time_of(1, 0.25) * tl.fps)  # trial time 0.25 s of the second iteration
-    assert tl.segment[f] == 1
-    assert replay.segments[1].t[tl.sample[f]] == pytest.approx(0.25, abs=0.01)
-    assert tl.duration == pytest.approx((tl.n_frames - 1) / 30)
-
-
-def test_the_live_server_sends_a_late_browser_every_drawn_node(made_run) -> None:
-    from ilc_pin.viewer import replay_scene
-
-    scene = replay_scene(made_run("planar_joint"))
-    kinds = {c["type"] for c in scene.commands}
-    assert kinds == {"set_object", "set_transform", "set_property", "set_animation"}
-    assert len(scene.commands) > message_count(scene.commands) > 10  # repeats are merged
-
-
-# ---- geometry ----------------------------------------------------------------------------
-
-def test_a_tube_is_a_ring_of_vertices_at_the_radius_around_each_point() -> None:
-    s = np.linspace(0, np.pi, 20)
-    points = np.column_stack([np.cos(s), np.sin(s), 0.1 * s])
-    points = np.vstack([points[:5], points[4:]])  # a repeated point is dropped
-    vertices, faces = tube(points, radius=0.01, sides=6)
-    assert vertices.shape == (20 * 6, 3) and faces.shape == (2 * 6 * 19, 3)
-    rings = vertices.reshape(20, 6, 3)
-    np.testing.assert_allclose(np.linalg.norm(rings - points[np.r_[0:5, 6:21]][:, None], axis=2),
-                               0.01, rtol=1e-9)
-    assert faces.max() == len(vertices) - 1
-    assert tube(np.zeros((3, 3)), 0.01)[0].shape == (0, 3)
 
 
 def test_the_camera_sees_every_point_and_looks_down_on_a_planar_motion() -> None:

@@ -1,34 +1,17 @@
 """`ilc-pin view` and `ilc-pin export-html`: output, errors, and the server's life cycle
-(127.0.0.1 only, next port when busy, gone after Ctrl-C, SIGTERM or SIGKILL of the viewer)."""
+(127.0.0.1 only, next port when busy, gone after Ctrl-C or SIGTERM)."""
 
 from __future__ import annotations
 
-import os
 import signal
 import socket
-import subprocess
-import sys
-import time
 import urllib.request
 from pathlib import Path
 
 import pytest
 
-from conftest import process_running
-
+from conftest import ViewProcess
 from ilc_pin.cli import main
-from ilc_pin.viewer import MeshcatServer
-
-REPO = Path(__file__).resolve().parent.parent
-
-
-def _gone_within(pid: int, seconds: float) -> bool:
-    deadline = time.monotonic() + seconds
-    while process_running(pid):
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.05)
-    return True
 
 
 def _listen_addresses(port: int) -> set[str]:
@@ -43,31 +26,10 @@ def _listen_addresses(port: int) -> set[str]:
     return found
 
 
-class ViewProcess:
-    """`python -m ilc_pin view ...` in a subprocess, read until it prints its URL."""
-
-    def __init__(self, *args: str) -> None:
-        env = dict(os.environ, PYTHONPATH=str(REPO))
-        self.proc = subprocess.Popen([sys.executable, "-m", "ilc_pin", "view", *args],
-                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True, env=env, cwd=REPO)
-        self.lines: list[str] = []
-        while not self.lines or not self.lines[-1].startswith("open "):
-            line = self.proc.stdout.readline()
-            assert line, f"view exited: {self.lines} {self.proc.stderr.read()}"
-            self.lines.append(line.strip())
-        words = self.lines[-1].split()
-        self.url = words[1]
-        self.server_pid = int(words[words.index("pid") + 1].rstrip(";"))
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-        self.proc.wait(5)
-        if process_running(self.server_pid):  # a failed test must not leave its server behind
-            os.kill(self.server_pid, signal.SIGKILL)
-        self.proc.stdout.close()
-        self.proc.stderr.close()
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 @pytest.fixture
@@ -75,61 +37,61 @@ def planar(made_run) -> Path:
     return made_run("planar_joint")
 
 
-def test_view_serves_on_127_0_0_1_only_and_ctrl_c_stops_it_and_its_server(planar) -> None:
-    view = ViewProcess(str(planar), "--port", "7400", "--iterations", "0,2")
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 0), (signal.SIGTERM, 128 + 15)],
+                         ids=["Ctrl-C", "SIGTERM"])
+def test_view_serves_on_127_0_0_1_only_and_a_signal_stops_it(planar, sig, code) -> None:
+    view = ViewProcess(str(planar), "--port", "0", "--iterations", "0,2")
     try:
-        port = int(view.url.split(":")[2].split("/")[0])
-        assert view.url.startswith("http://127.0.0.1:")
-        assert _listen_addresses(port) == {"0100007F"}  # 127.0.0.1, nothing else
-        assert b"MeshCat" in urllib.request.urlopen(view.url, timeout=5).read()
-        assert "Iterations 0 (J = " in view.lines[0] and ", 2 (J = " in view.lines[0]
-        view.proc.send_signal(signal.SIGINT)
-        assert view.proc.wait(10) == 0
-        assert _gone_within(view.server_pid, 3)
+        assert view.url == f"http://127.0.0.1:{view.port}/"
+        assert _listen_addresses(view.port) == {"0100007F"}  # 127.0.0.1, nothing else
+        page = urllib.request.urlopen(view.url, timeout=10).read()
+        assert b"window.ilcData" in page and b'"initial": [0, 2]' in page
+        assert "4 trials (stopped: max_iterations)" in view.lines[0]
+        assert "showing iterations 0, 2" in view.lines[0]
+        view.proc.send_signal(sig)
+        assert view.proc.wait(10) == code
+        assert _listen_addresses(view.port) == set()
     finally:
         view.stop()
 
 
 def test_a_busy_port_moves_to_the_next_and_says_so(planar) -> None:
     with socket.socket() as busy:
-        busy.bind(("127.0.0.1", 7410))
+        busy.bind(("127.0.0.1", 0))
         busy.listen()
-        view = ViewProcess(str(planar), "--port", "7410")
+        port = busy.getsockname()[1]
+        view = ViewProcess(str(planar), "--port", str(port))
         try:
             busy_line = next(line for line in view.lines if "busy" in line)
             used = int(busy_line.rsplit(" ", 1)[1])
-            assert busy_line == f"port 7410 is busy: using port {used}" and used > 7410
-            assert view.url == f"http://127.0.0.1:{used}/static/"
+            assert busy_line == f"port {port} is busy: using port {used}" and used > port
+            assert view.url == f"http://127.0.0.1:{used}/"
         finally:
             view.stop()
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
-def test_killing_the_viewer_does_not_leave_its_server_behind(planar, sig) -> None:
-    view = ViewProcess(str(planar), "--port", "7420")
+def test_two_viewers_asked_for_the_same_port_get_two_ports(planar) -> None:
+    port = _free_port()
+    first = ViewProcess(str(planar), "--port", str(port))
     try:
-        assert process_running(view.server_pid)
-        view.proc.send_signal(sig)
-        view.proc.wait(5)
-        assert _gone_within(view.server_pid, 3), f"server {view.server_pid} orphaned"
+        second = ViewProcess(str(planar), "--port", str(port))
+        try:
+            assert first.port == port and second.port > port
+        finally:
+            second.stop()
     finally:
-        view.stop()
-
-
-def test_the_server_is_gone_after_stop_and_two_servers_take_two_ports() -> None:
-    with MeshcatServer(7430) as first, MeshcatServer(7430) as second:
-        assert 7430 <= first.port < second.port  # (7430, 7431) unless others are busy
-        pids = first.pid, second.pid
-    assert pids[0] and pids[1] and not process_running(pids[0]) and not process_running(pids[1])
+        first.stop()
 
 
 def test_export_html_writes_a_page_and_says_what_it_shows(planar, tmp_path, capsys) -> None:
     out = tmp_path / "sub" / "replay.html"
     assert main(["export-html", str(planar), "-o", str(out), "--iterations", "0,last"]) == 0
     text = out.read_text()
-    assert "ilcReplay" in text and "iteration 3 (J = " in text
+    assert "window.ilcData" in text and '"initial": [0, 3]' in text
+    assert "window.ilcLive = null" in text and "uPlot" in text
     printed = capsys.readouterr().out
-    assert "planar_joint: planar_2link, joint-space run, traced frame 'ee'" in printed
+    assert ("planar_joint: planar_2link, run, joint-space, traced frame 'ee'. 4 trials "
+            "(stopped: max_iterations)") in printed
     assert f"wrote {out}" in printed
 
 
@@ -144,7 +106,8 @@ def test_bad_input_prints_one_paragraph_and_exits_2(planar, tmp_path, capsys, ar
                                                     message) -> None:
     args = [str(planar) if a == "RUN" else str(tmp_path / "x") if a == "MISSING" else a
             for a in args]
-    for command in (["export-html", *args, "-o", str(tmp_path / "r.html")], ["view", *args]):
+    for command in (["export-html", *args, "-o", str(tmp_path / "r.html")],
+                    ["view", *args, "--port", "0"]):
         assert main(command) == 2
         err = capsys.readouterr().err
         assert err.startswith("error: ") and message in err and "Traceback" not in err

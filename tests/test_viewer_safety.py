@@ -1,6 +1,6 @@
-"""The viewer serves only its user: loopback Host names only (no DNS rebinding), servers
-started together each get their own ports, bad ports and speeds are errors, a run name
-cannot break the exported page, and a mesh that cannot be loaded is left out, named."""
+"""The viewer serves only its user: loopback Host names only (no DNS rebinding), bad ports
+and speeds are errors, a run name cannot break the page, and a mesh that cannot be loaded
+is left out, named."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ import json
 import logging
 import re
 import socket
-import threading
 from pathlib import Path
 
 import pytest
@@ -16,8 +15,8 @@ import yaml
 
 from conftest import edit_config
 from ilc_pin.cli import main
-from ilc_pin.viewer import MeshcatServer
-from ilc_pin.viewer.server import ViewerError
+from ilc_pin.viewer.bundle import FolderFeed
+from ilc_pin.viewer.live import LiveServer, ViewerError
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -25,84 +24,53 @@ REPO = Path(__file__).resolve().parent.parent
 def http_status(port: int, path: str, headers: dict[str, str]) -> int:
     """Status code of a raw HTTP/1.1 GET to 127.0.0.1:port with exactly these headers."""
     lines = [f"GET {path} HTTP/1.1"] + [f"{k}: {v}" for k, v in headers.items()]
-    with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
+    with socket.create_connection(("127.0.0.1", port), timeout=20) as s:
         s.sendall(("\r\n".join(lines) + "\r\n\r\n").encode())
         reply = s.recv(4096).decode(errors="replace")
     return int(reply.split()[1])
 
 
-WEBSOCKET = {"Upgrade": "websocket", "Connection": "Upgrade", "Sec-WebSocket-Version": "13",
-             "Sec-WebSocket-Key": "dGhlIHNhbXBsZSBub25jZQ=="}
-
-
 @pytest.fixture(scope="module")
-def server():
-    with MeshcatServer(7400) as s:
+def server(made_run):
+    with LiveServer(FolderFeed(made_run("planar_joint")), port=0) as s:
         yield s
 
 
 @pytest.mark.parametrize("host", ["127.0.0.1", "localhost", "[::1]"])
 def test_the_page_is_served_to_loopback_host_names(server, host) -> None:
-    assert http_status(server.port, "/static/", {"Host": f"{host}:{server.port}"}) == 200
+    assert http_status(server.port, "/", {"Host": f"{host}:{server.port}"}) == 200
 
 
-def test_a_rebound_host_name_gets_neither_page_nor_scene(server) -> None:
+def test_a_rebound_host_name_gets_neither_page_nor_trials(server) -> None:
     evil = {"Host": f"evil.example:{server.port}", "Origin": f"http://evil.example:{server.port}"}
-    assert http_status(server.port, "/static/", evil) == 403
-    assert http_status(server.port, "/", {**evil, **WEBSOCKET}) == 403
+    assert http_status(server.port, "/", evil) == 403
+    assert http_status(server.port, "/poll?after=-1", evil) == 403
 
 
-def test_the_scene_socket_opens_for_a_loopback_page_only(server) -> None:
+def test_a_loopback_page_of_another_origin_gets_no_trials(server) -> None:
     host = f"127.0.0.1:{server.port}"
-    assert http_status(server.port, "/", {"Host": host, "Origin": f"http://{host}",
-                                          **WEBSOCKET}) == 101
-    assert http_status(server.port, "/", {"Host": host, "Origin": "http://evil.example",
-                                          **WEBSOCKET}) == 403
+    assert http_status(server.port, "/poll?after=-1&reason=null",
+                       {"Host": host, "Origin": f"http://{host}"}) == 200
+    assert http_status(server.port, "/poll?after=-1", {"Host": host,
+                                                       "Origin": "http://evil.example"}) == 403
 
 
-def test_three_viewers_started_at_once_all_start_on_their_own_ports() -> None:
-    import zmq
-
-    servers = [MeshcatServer(7450) for _ in range(3)]
-    errors: list[BaseException] = []
-
-    def start(s: MeshcatServer) -> None:
-        try:
-            s.start()
-        except BaseException as exc:  # noqa: BLE001 (collected for the assertion)
-            errors.append(exc)
-
-    threads = [threading.Thread(target=start, args=(s,)) for s in servers]
-    try:
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join(60)
-        assert not errors
-        assert len({s.port for s in servers}) == 3 and len({s.zmq_url for s in servers}) == 3
-        for s in servers:  # each ZMQ port belongs to its own server
-            sock = zmq.Context.instance().socket(zmq.REQ)
-            sock.setsockopt(zmq.LINGER, 0)
-            sock.setsockopt(zmq.RCVTIMEO, 10000)
-            sock.connect(s.zmq_url)
-            sock.send(b"url")
-            assert sock.recv().decode() == s.web_url
-            sock.close()
-    finally:
-        for s in servers:
-            s.stop()
+def test_a_bad_poll_is_a_400_and_an_unknown_path_a_404(server) -> None:
+    host = {"Host": f"127.0.0.1:{server.port}"}
+    assert http_status(server.port, "/poll?after=x", host) == 400
+    assert http_status(server.port, "/static/../config.yaml", host) == 404
 
 
-@pytest.mark.parametrize("port", ["0", "-1", "70000"])
+@pytest.mark.parametrize("port", ["-1", "70000", "http"])
 def test_a_port_that_is_not_a_tcp_port_is_refused(planar, capsys, port) -> None:
     with pytest.raises(SystemExit) as info:
         main(["view", str(planar), "--port", port])
-    assert info.value.code == 2 and "1..65535" in capsys.readouterr().err
+    assert info.value.code == 2 and "port" in capsys.readouterr().err
 
 
-def test_the_server_refuses_port_0() -> None:
-    with pytest.raises(ViewerError, match="1..65535"):
-        MeshcatServer(0)
+def test_the_server_refuses_a_port_outside_0_to_65535(planar) -> None:
+    with pytest.raises(ViewerError, match="0..65535"):
+        LiveServer(FolderFeed(planar), port=70000)
 
 
 @pytest.mark.parametrize("speed", ["1e-300", "1e300"])
@@ -117,9 +85,9 @@ def test_a_run_name_cannot_break_the_exported_page(planar, tmp_path) -> None:
     out = tmp_path / "r.html"
     assert main(["export-html", str(planar), "-o", str(out)]) == 0
     page = out.read_text()
-    assert "<!--" not in page and page.count("<script>") == 2
-    meta = re.search(r"var ilcReplay = (\{.*?\});\n", page).group(1)
-    assert json.loads(meta)["run"] == name
+    assert "<!--" not in page and page.count("<script>") == 4
+    data = re.search(r"window\.ilcData = (\{.*?\}); window\.ilcLive", page).group(1)
+    assert json.loads(data)["run"] == name
 
 
 def test_a_mesh_that_cannot_be_loaded_is_named_and_left_out(planar, tmp_path, caplog) -> None:

@@ -25,7 +25,7 @@ from ilc_pin.model.robot import Robot
 from ilc_pin.store.results import list_trials, load_run, read_summary, read_trial
 from ilc_pin.trial import Trial
 from ilc_pin.viewer.arm import b64, kinematics, outline, parts
-from ilc_pin.viewer.geometry import frame_points, view_direction
+from ilc_pin.viewer.geometry import camera_direction, frame_points
 from ilc_pin.viewer.scene import (end_effector_frame, fk_path, joint_reference, run_robot,
                                   task_reference_path)
 
@@ -234,22 +234,6 @@ class FolderFeed:
 
     def page_data(self) -> dict[str, Any]:
         return {**self.head(), **self.options, "trials": self.trials(), "status": self.status()}
-
-
-def camera_direction(paths: np.ndarray, planar: bool) -> np.ndarray:
-    """Unit vector from the scene towards the camera. A planar arm is seen from above
-    (`view_direction`); any other arm from the side facing away from its base, raised 30
-    degrees, across the plane of its paths when that plane is upright."""
-    d = view_direction(paths, np.zeros(3))
-    if planar or abs(d[2]) < 0.75:
-        return d
-    away = np.asarray(paths, float).mean(axis=0)
-    away[2] = 0.0
-    if np.linalg.norm(away) < 1e-6:
-        away = np.array([1.0, -1.0, 0.0])
-    away /= np.linalg.norm(away)
-    side = np.array([away[0], away[1], np.tan(np.radians(30))])
-    return side / np.linalg.norm(side)
 
 
 def _world_z(robot: Robot, joint: int) -> float:
