@@ -50,15 +50,17 @@
   }
 
   // ---- 3-D scene -------------------------------------------------------------------
-  function softwareGL() {  // SwiftShader, llvmpipe: no multisampling (it costs 4x a frame there)
-    try {
-      var gl = document.createElement("canvas").getContext("webgl"), ext = gl && gl.getExtension("WEBGL_debug_renderer_info");
-      var name = ext ? gl.getParameter(ext.UNMASKED_RENDERER_WEBGL) : "";
-      if (gl && gl.getExtension("WEBGL_lose_context")) gl.getExtension("WEBGL_lose_context").loseContext();
-      return /swiftshader|llvmpipe|software/i.test(name);
-    } catch (e) { return false; }
+  // A software renderer (SwiftShader, llvmpipe) gets no multisampling: it costs 4x a frame
+  // there. The first context tells which renderer this is; only a GPU gets a second one.
+  function softwareGL(r) {
+    var gl = r.getContext(), ext = gl.getExtension("WEBGL_debug_renderer_info");
+    return /swiftshader|llvmpipe|software/i.test(ext ? gl.getParameter(ext.UNMASKED_RENDERER_WEBGL) : "");
   }
-  var renderer = new THREE.WebGLRenderer({ antialias: !softwareGL(), alpha: true });
+  var renderer = new THREE.WebGLRenderer({ antialias: false, alpha: true });
+  if (!softwareGL(renderer)) {
+    renderer.dispose();
+    renderer = new THREE.WebGLRenderer({ antialias: true, alpha: true });
+  }
   el("scene").appendChild(renderer.domElement);
   var viewer = new MeshCat.Viewer(el("scene"), true, renderer);
   window.viewer = viewer;
@@ -188,7 +190,7 @@
   }
   root.add(refGroup);
   var marker = new THREE.Mesh(new THREE.SphereGeometry(3.2 * R, 16, 12),  // drawn over the arm
-                              new THREE.MeshBasicMaterial({ color: MARKER, depthTest: false, transparent: true }));
+                              new THREE.MeshLambertMaterial({ color: MARKER, emissive: 0x222222, depthTest: false, transparent: true }));
   marker.renderOrder = 10;
   root.add(marker);
 
