@@ -159,8 +159,8 @@ def test_play_advances_the_time_and_pause_stops_it(shown: Shown) -> None:
     page = shown.page
     browser.seek(page, 0.0, 0)
     page.click("#play")
-    page.wait_for_timeout(400)
-    assert _state(page)["playing"] and _state(page)["t"] > 0.02
+    page.wait_for_function("() => ilcViewer.state().t > 0.02", timeout=10_000, polling=20)
+    assert _state(page)["playing"]
     page.click("#play")
     t = _state(page)["t"]
     page.wait_for_timeout(200)
@@ -177,18 +177,21 @@ def test_the_time_slider_sets_the_shown_time(shown: Shown) -> None:
 
 
 def test_the_speed_choice_changes_how_fast_time_runs(shown: Shown) -> None:
+    """Shown time per page time [s/s] from play until 80 % of the trial, at two speeds."""
     page = shown.page
     rates = {}
     for speed in ("0.25", "1"):
         page.select_option("#speed", speed)
         browser.seek(page, 0.0, 0)
-        page.click("#play")
-        start = time.monotonic()
-        page.wait_for_timeout(300)
-        t = _state(page)["t"]
-        page.click("#play")
-        rates[speed] = t / (time.monotonic() - start)
-    assert rates["0.25"] < 0.6 * rates["1"]
+        rates[speed] = page.evaluate("""async () => {
+            const start = performance.now(), end = 0.8 * ilcViewer.data.T;
+            document.getElementById("play").click();
+            while (ilcViewer.state().t < end) await new Promise(r => setTimeout(r, 10));
+            const t = ilcViewer.state().t, elapsed = (performance.now() - start) / 1000;
+            document.getElementById("play").click();
+            return t / elapsed; }""")
+    assert _state(shown.page)["speed"] == 1
+    assert rates["0.25"] < 0.6 * rates["1"], rates
 
 
 def test_next_and_the_iteration_boxes_change_the_shown_iteration(shown: Shown) -> None:

@@ -85,8 +85,10 @@
       p.meshes.forEach(function (id) {
         var c = D.meshes[id].color, mat;
         if (ghost) {
+          // pushed back in depth: where it coincides with the arm the arm wins cleanly
           mat = new THREE.MeshLambertMaterial({ color: GHOST, transparent: true, opacity: 0.45,
-                                               depthWrite: false });
+                                               depthWrite: false, polygonOffset: true,
+                                               polygonOffsetFactor: 4, polygonOffsetUnits: 8 });
         } else {
           mat = new THREE.MeshLambertMaterial({ color: new THREE.Color(c[0], c[1], c[2]),
                                                transparent: c[3] < 1, opacity: c[3] });
@@ -279,7 +281,7 @@
       { label: "tolerance", stroke: "#1a9e40", dash: [6, 4], width: 1.5, points: { show: false } },
       { label: "probe", stroke: "transparent", points: { show: true, size: 9, stroke: "#e8a33d", fill: "#e8a33d" } },
       { label: "shown", stroke: "transparent", points: { show: true, size: 11, stroke: CURSOR, fill: "#fff", width: 2 } }];
-    make("J", { title: "J per trial (log scale)", scales: { x: { time: false }, y: { distr: 3 } },
+    make("J", { title: "J per trial (log scale)", scales: { x: { time: false }, y: { distr: 3 } }, legend: { live: false },
                 series: series, axes: [{ label: "trial", incrs: [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000] }, { label: "J", size: 60,
                 values: function (u, vals) { return vals.map(function (v) { return v === null ? "" : Number(v).toExponential(0); }); } }],
                 hooks: { draw: [cursorHook(function () { return S.chosen[S.pos]; })] } }, jData());
@@ -407,6 +409,7 @@
   function showPos(p) {
     S.pos = ((p % S.chosen.length) + S.chosen.length) % S.chosen.length;
     S.t = 0;
+    S.holdUntil = 0;
     drawE(); drawU(); drawJ(); render();
   }
   // Playback draws a frame only every `drawEvery` ms: on a software renderer (a frame of
