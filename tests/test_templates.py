@@ -41,3 +41,32 @@ def test_a_template_converges_on_the_arm(space: str, robot: str, tmp_path: Path)
     summary = exp.loop.run(tmp_path / "run", exp.resolved_config)
     assert summary["stop_reason"] == "converged", summary["J"]
     assert summary["J"][-1] < 1e-6 and summary["iterations"] <= 10
+
+
+def test_a_template_names_its_run_after_the_robot_so_two_arms_get_two_folders(
+        tmp_path: Path, monkeypatch) -> None:
+    from ilc_pin.learn import run_config
+
+    monkeypatch.chdir(tmp_path)
+    folders = []
+    for robot in ("planar_2link", "planar_3link"):
+        text = (TEMPLATES / "joint_circle.yaml").read_text().replace(
+            "source: panda", f"source: {robot}")
+        (tmp_path / "mine.yaml").write_text(text)
+        summary, out = run_config(tmp_path / "mine.yaml",
+                                  overrides=["stop.max_iterations=1", "time.T=0.2"])
+        assert summary["iterations"] == 1
+        folders.append(out)
+    assert folders == [Path("runs/planar_2link_joint_circle"),
+                       Path("runs/planar_3link_joint_circle")]
+    assert all((tmp_path / f / "trials" / "trial_0001.npz").is_file() for f in folders)
+
+
+@pytest.mark.parametrize("source,label", [("ur5", "ur5"), ("/x/y/my arm.urdf", "my_arm"),
+                                          ("robots/planar_2link.urdf", "planar_2link")])
+def test_the_robot_placeholder_of_a_name_is_the_robots_short_name(source, label) -> None:
+    data = template("task_circle", "ur5")
+    data["robot"]["source"] = source
+    from ilc_pin.config.sections import _with_robot_name
+
+    assert _with_robot_name(data)["name"] == f"{label}_task_circle"

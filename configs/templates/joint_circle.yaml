@@ -3,7 +3,7 @@
 # radius 0.1 x the smaller range (reference type robot_circle); the PD gains and the
 # norm-optimal weights come from the model (auto). Gravity on, 1 kHz, T = 2 s.
 # Copy it and set robot.source (see `ilc-pin robots`), e.g. `source: xarm7`.
-name: joint_circle
+name: "{robot}_joint_circle"   # {robot}: the robot's name, so each arm gets its own runs/ folder
 description: Joint-space circle placed on the robot, auto PD gains, norm-optimal ILC.
 robot:
   source: panda

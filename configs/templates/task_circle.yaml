@@ -5,7 +5,7 @@
 # tracked axes, has radius 0.1 x the arm's reach (reference type robot_circle). The
 # task-space PD gains and the norm-optimal weights come from the model (auto).
 # Gravity on, 1 kHz, T = 2 s.
-name: task_circle
+name: "{robot}_task_circle"   # {robot}: the robot's name, so each arm gets its own runs/ folder
 description: Task-space circle of the tool frame placed on the robot, auto task PD, norm-optimal ILC.
 robot:
   source: panda

@@ -28,6 +28,26 @@ NAME_RULE = ("a plain file name of at most 128 letters, digits, '.', '_', '+' an
              "names the result folder runs/<name>")
 
 
+ROBOT_PLACEHOLDER = "{robot}"
+"""In a config's `name`, replaced by the robot's short name (`robot_label`): a template's
+runs of two arms go into two folders (`name: "{robot}_joint_circle"`)."""
+
+
+def robot_label(source: str) -> str:
+    """A robot source's short name: a registry name as given, a URDF path's file stem;
+    characters a folder name cannot hold become '_'."""
+    stem = Path(source).stem if source.lower().endswith(".urdf") or "/" in source else source
+    return re.sub(r"[^A-Za-z0-9._+-]", "_", stem)[:64] or "robot"
+
+
+def _with_robot_name(data: dict[str, Any]) -> dict[str, Any]:
+    name, robot = data.get("name"), data.get("robot")
+    source = robot.get("source") if isinstance(robot, dict) else None
+    if not (isinstance(name, str) and ROBOT_PLACEHOLDER in name and isinstance(source, str)):
+        return data
+    return {**data, "name": name.replace(ROBOT_PLACEHOLDER, robot_label(source))}
+
+
 def check_name(name: str) -> str:
     """`name` if it is a safe result folder name (NAME_PATTERN), else a ValueError."""
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
@@ -831,6 +851,7 @@ def parse_config(data: Any, base_dir: Path | None = None, source: str = "config"
         check_plain(data)
     except YamlError as exc:
         raise ConfigError(f"{source}: {exc}") from None
+    data = _with_robot_name(data)
     try:
         cfg = Config.validate(data)
     except SchemaError as exc:
