@@ -42,7 +42,8 @@ def test_scanned_names_come_from_the_file_names() -> None:
 
 def test_the_robots_command_lists_name_dof_base_and_tool(capsys) -> None:
     assert main(["robots"]) == 0
-    rows = {line.split()[0]: line.split() for line in capsys.readouterr().out.splitlines()[1:]}
+    lines = capsys.readouterr().out.splitlines()[1:-1]  # the last line counts the unusable
+    rows = {line.split()[0]: line.split() for line in lines if not line.startswith(" ")}
     assert set(rows) == set(known_robot_names())
     assert rows["panda"][1:4] == ["7", "fixed", "panda_hand"]
     assert rows["kinova"][1:4] == ["6", "fixed", "j2s6s200_end_effector"]
@@ -163,3 +164,44 @@ def test_configs_may_name_robots_by_path_relative_to_the_config(tmp_path: Path) 
                       "start": [0.0, 0.0]}}))
     assert build_experiment(load_config(tmp_path / "c.yaml")).robot.urdf_path == \
         (tmp_path / "arm.urdf").resolve()
+
+
+def test_the_robots_listing_captures_urdfdoms_own_lines_and_shows_no_machine_path() -> None:
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "ilc_pin", "robots"], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "Error:" not in out.stderr + out.stdout and "urdf_parser" not in out.stderr
+    assert str(data_package_robots()) not in out.stdout
+    assert "cannot load: The file ur_description/urdf/ur3.urdf" in out.stdout
+
+
+@pytest.mark.parametrize("name", ["allegro_left_hand", "icub", "human"])
+def test_a_registry_urdf_that_fails_the_physics_check_is_listed_as_unusable_with_why(
+        name: str) -> None:
+    info = describe(name)
+    assert info.dof and info.unusable.startswith("invalid URDF") and "inertia" in info.unusable
+    with pytest.raises(RobotError):
+        load_robot(name)
+
+
+def test_a_usable_registry_robot_is_not_marked() -> None:
+    assert describe("ur5").unusable == "" and describe("panda").locked == (
+        "panda_finger_joint1", "panda_finger_joint2")
+
+
+@pytest.mark.parametrize("name,gripper", [("so100", "gripper"), ("so101", "gripper"),
+                                          ("z1", "jointGripper")])
+def test_a_registry_arms_gripper_is_locked_by_default_and_listed(name: str, gripper: str,
+                                                                  capsys) -> None:
+    robot = load_robot(name)
+    assert robot.locked_joints == (gripper,) and gripper not in list(robot.model.names)
+    assert main(["robots", name]) == 0
+    assert f"[locked: {gripper}]" in capsys.readouterr().out
+    assert load_robot(name, locked_joints=[]).nv == robot.nv + 1  # the config can unlock it
+
+
+def test_a_hand_whose_every_joint_is_a_finger_keeps_its_joints() -> None:
+    assert describe("allegro_left_hand").locked == ()

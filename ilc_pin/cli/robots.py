@@ -29,10 +29,21 @@ def cmd_robots(args: argparse.Namespace) -> int:
         raise RobotError(unknown_name_message(unknown[0]))
     rows = [describe(n) for n in names]
     width = max(len(r.name) for r in rows)
-    print(f"{'name':<{width}}  {'DoF':>3}  {'base':<8}  tool frame / URDF")
+    print(f"{'name':<{width}}  {'DoF':>3}  {'base':<8}  tool frame  (URDF)  [locked joints]")
     for r in rows:
         dof = "-" if r.dof is None else str(r.dof)
         base = "floating" if r.floating else "fixed"
-        tail = f"{r.tool}  ({r.urdf})" if not r.problem else f"cannot load: {r.problem}"
+        if r.problem:
+            tail = f"cannot load: {r.problem}"
+        else:
+            tail = f"{r.tool}  ({r.urdf})"
+            if r.locked:
+                tail += f"  [locked: {', '.join(r.locked)}]"
+            if r.unusable:
+                tail += f"\n{'':<{width + 17}}UNUSABLE: {r.unusable}"
         print(f"{r.name:<{width}}  {dof:>3}  {base:<8}  {tail}")
+    unusable = sum(1 for r in rows if r.problem or r.unusable)
+    if unusable:
+        print(f"{unusable} of {len(rows)} cannot be used as they are (cannot load or UNUSABLE: "
+              "the URDF fails ilc-pin's checks, with the reason)")
     return 0

@@ -13,6 +13,7 @@ the joints the config keeps active.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -53,6 +54,21 @@ class RegistryEntry:
 
 
 _ARM = tuple(f"arm_{i}_joint" for i in range(1, 8))
+
+#: Joint names of grippers, fingers and jaws: locked by default on every registry robot
+#: without hand-written defaults, so that a task-space tool frame does not ride on a jaw
+#: that the learner would swing (a hand, whose every joint matches, keeps them all).
+GRIPPER_JOINT = re.compile(r"finger|gripper|jaw|claw|thumb|knuckle", re.IGNORECASE)
+
+
+def gripper_joints(source: str, joints: list[str]) -> tuple[str, ...]:
+    """The joints of registry robot `source` locked by the gripper rule (none for a
+    hand-written or local entry, a URDF path, or a robot that is all hand)."""
+    e = entry(source)
+    if e is None or e.local or source in HAND_WRITTEN:
+        return ()
+    found = tuple(j for j in joints if GRIPPER_JOINT.search(j))
+    return found if len(found) < len(joints) else ()
 
 #: Hand-written entries: they win over scanned names and hide the file they use (unless
 #: they cut a chain out of it with active_joints: `solo` stays, `solo_leg` is one leg).

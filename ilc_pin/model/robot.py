@@ -24,7 +24,8 @@ import pinocchio as pin
 
 from ilc_pin.cache import cache_root, installed_version, touch
 from ilc_pin.errors import RobotError
-from ilc_pin.model.registry import (data_package_share, entry, entry_path, in_data_package,
+from ilc_pin.model.registry import (data_package_share, entry, entry_path, gripper_joints,
+                                    in_data_package,
                                     is_known_name, unknown_name_message)
 
 log = logging.getLogger(__name__)
@@ -538,7 +539,7 @@ def _locked(model: pin.Model, source: str, locked: Sequence[str] | None,
             active: Sequence[str] | None, default_locked: tuple[str, ...],
             default_active: tuple[str, ...]) -> tuple[str, ...]:
     """The joints to lock: given locked_joints, else all but the given active_joints,
-    else the registry's defaults (in that order)."""
+    else the registry's defaults, else a registry robot's gripper joints (in that order)."""
     if locked is not None and active is not None:
         raise RobotError("give either locked_joints or active_joints, not both",
                          "active_joints")
@@ -555,7 +556,7 @@ def _locked(model: pin.Model, source: str, locked: Sequence[str] | None,
         if not keep:
             raise RobotError("active_joints is empty: keep at least one joint", "active_joints")
         return tuple(j for j in joints if j not in keep)
-    return tuple(default_locked)
+    return tuple(default_locked) or gripper_joints(source, joints)
 
 
 def _apply_changes(robot: Robot, overrides: Sequence[InertiaOverride],
