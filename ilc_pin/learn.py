@@ -56,14 +56,21 @@ def run_config(config_path: "str | Path | Config", out: str | Path | None = None
     experiment = build_experiment(cfg)
     if on_start:
         on_start(f"{cfg.name}: {experiment.robot.name} ({experiment.robot.nv} joints), "
-                 f"N = {cfg.time.N} samples, writing {out_dir}")
+                 f"N = {cfg.time.N} samples")
         note = getattr(experiment.plant, "note", "")
         if note:
             on_start(f"note: {note}")
 
-    def resuming(k: int) -> None:
-        if on_start:
+    def resuming(k: int, ended: str | None) -> None:
+        if not on_start:
+            return
+        if ended is not None:
+            on_start(f"nothing to resume: the run in {out_dir} has ended ({ended}, {k} trials); "
+                     "its files are unchanged. Start it over with --restart")
+        elif k:
             on_start(f"resuming {out_dir} at trial {k} ({k} finished trials kept)")
+        else:
+            on_start(f"writing {out_dir}")
 
     with folder_lock(out_dir, "run"):
         if restart:

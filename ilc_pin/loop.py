@@ -117,14 +117,15 @@ class LearningLoop:
 
     def run(self, out_dir: Path, config: dict[str, Any], resume: bool = False,
             on_trial: Callable[[Progress], None] | None = None,
-            on_resume: Callable[[int], None] | None = None) -> dict[str, Any]:
+            on_resume: Callable[[int, str | None], None] | None = None) -> dict[str, Any]:
         """Learn until a stop rule fires; write every trial and the summary to out_dir.
 
         The folder is locked while the run works (`lock.folder_lock`): a second writer
         gets a `ResultsError`. resume: continue from the finished trials in out_dir (each
         checked against this run: a damaged, stray or foreign trial, or a changed config,
         is a `ResultsError` and nothing is written); on_resume(k) is told the trial it
-        goes on with. Only the last trial is held in memory. Returns the summary dict
+        goes on with and, when the run had already ended, its stop reason (k = 0 and None
+        for a new run). Only the last trial is held in memory. Returns the summary dict
         (also in out_dir/summary.json). On KeyboardInterrupt (or any other exception)
         the summary says "interrupted" and the exception propagates.
         """
@@ -134,7 +135,7 @@ class LearningLoop:
 
     def _run_locked(self, out_dir: Path, config: dict[str, Any], resume: bool,
                     on_trial: Callable[[Progress], None] | None,
-                    on_resume: Callable[[int], None] | None) -> dict[str, Any]:
+                    on_resume: Callable[[int, str | None], None] | None) -> dict[str, Any]:
         results.remove_leftovers(out_dir)
         writer = Writer()  # trials are fsynced in the background, all by the final summary
         try:
@@ -147,8 +148,8 @@ class LearningLoop:
         detail: str | None = None
         if records:
             reason = self.decide(records)[0]
-            if on_resume is not None and reason is None:
-                on_resume(len(records))
+        if on_resume is not None:  # the folder is checked: say what happens in it
+            on_resume(len(records), reason)
         try:
             while reason is None:
                 if last is not None:

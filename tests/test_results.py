@@ -513,3 +513,20 @@ def test_the_loop_holds_at_most_two_trials_in_memory(tmp_path) -> None:
         alive.append(sum(r() is not None for r in seen))
     build_experiment(cfg).loop.run(tmp_path, cfg.resolved(), on_trial=count)
     assert len(alive) > 5 and max(alive) <= 2, alive
+
+
+def test_resuming_a_finished_run_says_so_and_leaves_every_file_unchanged(run_dir) -> None:
+    before = {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file()}
+    config = run_dir / "config.yaml"
+    out = cli("run", str(config), "--out", str(run_dir), "--resume")
+    assert out.returncode == 0, out.stderr
+    assert f"nothing to resume: the run in {run_dir} has ended" in out.stdout
+    assert not [line for line in out.stdout.splitlines()
+                if line.startswith(("writing ", "resuming "))]
+    assert {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file()} == before
+
+
+def test_a_refused_run_prints_no_writing_line_before_its_error(run_dir) -> None:
+    out = cli("run", str(run_dir / "config.yaml"), "--out", str(run_dir))
+    assert out.returncode == 2 and "already holds" in out.stderr
+    assert not [line for line in out.stdout.splitlines() if line.startswith("writing ")]
