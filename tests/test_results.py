@@ -516,14 +516,16 @@ def test_the_loop_holds_at_most_two_trials_in_memory(tmp_path) -> None:
 
 
 def test_resuming_a_finished_run_says_so_and_leaves_every_file_unchanged(run_dir) -> None:
-    before = {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file()}
+    def files():  # the lock file holds the pid of its last holder
+        return {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file() and p.name != ".lock"}
+    before = files()
     config = run_dir / "config.yaml"
     out = cli("run", str(config), "--out", str(run_dir), "--resume")
     assert out.returncode == 0, out.stderr
     assert f"nothing to resume: the run in {run_dir} has ended" in out.stdout
     assert not [line for line in out.stdout.splitlines()
                 if line.startswith(("writing ", "resuming "))]
-    assert {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file()} == before
+    assert files() == before
 
 
 def test_a_refused_run_prints_no_writing_line_before_its_error(run_dir) -> None:
