@@ -3,11 +3,14 @@ repository that stands alone (no paths of one machine, no notes that a clone lac
 
 from __future__ import annotations
 
+import importlib
 import os
 import re
 import subprocess
 import sys
 import tomllib
+
+import pytest
 from pathlib import Path
 
 from conftest import PAPER, ROOT as REPO
@@ -32,6 +35,38 @@ def test_set_up_without_a_compiler_succeeds_and_says_what_it_skipped(tmp_path) -
                 "--out", str(tmp_path / "r")], tmp_path / "cache", tmp_path)
     assert run.returncode == 0, run.stderr
     assert NOTICE not in run.stderr  # the set-up already said it
+    assert "norm-optimal update" in built.stdout  # the second module is named too
+    norm = _run(["-m", "ilc_pin", "run", str(REPO / "configs" / "panda_joint_circle.yaml"),
+                 "--out", str(tmp_path / "n"), "--set", "stop.max_iterations=1",
+                 "--set", "time.T=0.2"], tmp_path / "cache", tmp_path)
+    assert norm.returncode == 0, norm.stderr
+    assert "WARNING" not in norm.stderr and "compiling" not in norm.stderr, norm.stderr
+
+
+def test_the_compiler_reports_its_progress_while_it_runs(caplog, monkeypatch) -> None:
+    import time
+
+    build = importlib.import_module("ilc_pin.sim.fast.build")
+
+    monkeypatch.setattr(build, "PROGRESS_EVERY", 0.1)
+    with caplog.at_level("WARNING", logger="ilc_pin.sim.fast.build"):
+        code, err = build._run_compiler(["sh", "-c", "sleep 0.55; echo boom >&2; exit 3"],
+                                        build.LINEARIZE, time.perf_counter())
+    assert (code, err) == (3, "boom\n")
+    lines = [r.getMessage() for r in caplog.records]
+    assert len(lines) >= 3 and all("still compiling the norm-optimal update" in m for m in lines)
+
+
+def test_a_compiler_past_its_deadline_is_killed_and_named(monkeypatch) -> None:
+    import time
+
+    build = importlib.import_module("ilc_pin.sim.fast.build")
+
+    monkeypatch.setattr(build, "PROGRESS_EVERY", 0.1)
+    start = time.perf_counter()
+    with pytest.raises(build.BuildError, match="took longer than 0 s"):
+        build._run_compiler(["sleep", "30"], build.ROLLOUT, start, timeout=0.3)
+    assert time.perf_counter() - start < 5
 
 
 def test_the_fallback_notice_appears_once_and_never_under_quiet(tmp_path) -> None:

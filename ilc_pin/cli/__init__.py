@@ -54,12 +54,22 @@ def command_in(argv: Sequence[str]) -> str | None:
     return None
 
 
+def _lower_level(record: logging.LogRecord) -> bool:
+    """What a person reads: `warning: ...`, not `WARNING ilc_pin.sim.fast.build: ...`
+    (--debug keeps the logger's name)."""
+    record.levelname_lower = record.levelname.lower()
+    return True
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(command_in(argv))
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+                        format="%(levelname)s %(name)s: %(message)s" if args.debug else
+                        "%(levelname_lower)s: %(message)s")
+    for handler in logging.getLogger().handlers:
+        handler.addFilter(_lower_level)
     if args.command is None:
         parser.print_help()
         return 2

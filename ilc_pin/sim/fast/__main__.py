@@ -30,10 +30,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.require:
             print(f"error: {exc}", file=sys.stderr)
             return 1
-        print(f"skipped the compiled trial loop: {exc}\n"
-              "ilc-pin works without it: it uses the Python trial loop (same results, about "
-              "3 to 6 times slower). To build it later, install a C++ compiler (g++) and run "
-              "`python -m ilc_pin.sim.fast`.")
+        print(f"skipped the compiled trial loop and the compiled norm-optimal update: {exc}\n"
+              "ilc-pin works without them: it uses its Python trial loop and Python "
+              "norm-optimal update (same results, about 3 to 6 times slower). To build them "
+              "later, install a C++ compiler (g++) and run `python -m ilc_pin.sim.fast`.")
         notice.mark_shown()
         return 0
     say("fast rollout", report)

@@ -41,6 +41,8 @@ class Extension:
 
     name: str
     sources: tuple[str, ...]
+    title: str = ""
+    typical_seconds: float = 10.0  # measured on a quiet 2-core machine (g++ 12, -O2)
 
     @property
     def module(self) -> str:
@@ -58,13 +60,13 @@ class Extension:
 
 
 #: The trial loop (`rollout.cpp`) and the norm-optimal update's loops (`linearize.cpp`).
-ROLLOUT = Extension("rollout", ("rollout.cpp", "arrays.hpp"))
-LINEARIZE = Extension("linearize", ("linearize.cpp", "arrays.hpp"))
+ROLLOUT = Extension("rollout", ("rollout.cpp", "arrays.hpp"), "trial loop", 12)
+LINEARIZE = Extension("linearize", ("linearize.cpp", "arrays.hpp"), "norm-optimal update", 23)
 EXTENSIONS = (ROLLOUT, LINEARIZE)
 SOURCE = ROLLOUT.source
 MODULE = ROLLOUT.module
-#: A rough figure for the log line, measured on a 2-core machine (g++ 12, -O2).
-TYPICAL_SECONDS = 10
+#: Seconds between two progress lines while the compiler runs.
+PROGRESS_EVERY = 5.0
 #: pinocchio_headers' definitions as of pin 3.x/4.x, used only if the CMake file is missing.
 FALLBACK_DEFINES = (
     "BOOST_MPL_LIMIT_LIST_SIZE=30", "BOOST_MPL_LIMIT_VECTOR_SIZE=30",
@@ -262,8 +264,8 @@ def build(force: bool = False, ext: Extension = ROLLOUT) -> BuildReport:
         raise BuildError(f"{failed.read_text()}\n(an earlier build failed; retry with "
                          f"`python -m ilc_pin.sim.fast --force`)")
     target.parent.parent.mkdir(parents=True, exist_ok=True)
-    log.warning("compiling the fast %s once (~%d s) into %s", ext.name, TYPICAL_SECONDS,
-                target.parent)
+    log.warning("compiling the fast %s once (about %.0f s on 2 cores) into %s",
+                ext.title or ext.name, ext.typical_seconds, target.parent)
     try:
         report = _compile(toolchain, target, force, ext)
     except BuildError as exc:
@@ -288,15 +290,10 @@ def _compile(toolchain: Toolchain, target: Path, force: bool,
     try:
         start = time.perf_counter()
         out = tmp / target.name
-        try:
-            proc = subprocess.run(toolchain.command(ext.source, out), capture_output=True,
-                                  text=True, timeout=900)
-        except subprocess.TimeoutExpired as exc:
-            raise BuildError(f"{toolchain.cxx} took longer than {exc.timeout} s") from exc
+        returncode, stderr = _run_compiler(toolchain.command(ext.source, out), ext, start)
         seconds = time.perf_counter() - start
-        if proc.returncode != 0:
-            raise BuildError(f"{toolchain.cxx} failed (exit {proc.returncode}):\n"
-                             f"{proc.stderr[-4000:]}")
+        if returncode != 0:
+            raise BuildError(f"{toolchain.cxx} failed (exit {returncode}):\n{stderr[-4000:]}")
         rss_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         _self_check(out, ext)
         tmp.chmod(0o755)  # mkdtemp makes it private; a shared ILC_PIN_CACHE must be readable
@@ -310,6 +307,33 @@ def _compile(toolchain: Toolchain, target: Path, force: bool,
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return BuildReport(target, seconds, rss_mb, False)
+
+
+def _run_compiler(command: list[str], ext: Extension, start: float,
+                  timeout: float = 900.0) -> tuple[int, str]:
+    """Run the compiler, logging a progress line every PROGRESS_EVERY seconds (a build
+    takes tens of seconds); (exit code, its standard error). The process is killed on
+    timeout, by its pid."""
+    import subprocess
+    import time
+
+    proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        while True:
+            try:
+                _, stderr = proc.communicate(timeout=PROGRESS_EVERY)
+                return proc.returncode, stderr
+            except subprocess.TimeoutExpired:
+                elapsed = time.perf_counter() - start
+                if elapsed > timeout:
+                    raise BuildError(f"{command[0]} took longer than {timeout:.0f} s") from None
+                log.warning("  still compiling the %s: %.0f s (about %.0f s in all)",
+                            ext.title or ext.name, elapsed, ext.typical_seconds)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 def _self_check(path: Path, ext: Extension = ROLLOUT) -> None:
