@@ -57,7 +57,37 @@ class Experiment:
 
     @property
     def resolved_config(self) -> dict[str, Any]:
-        return self.config.resolved()
+        """The config with every default filled in (`Config.resolved`) and, under `chosen`,
+        what each `auto` or unset value of it became: written to a run's config.yaml."""
+        return {**self.config.resolved(), "chosen": self.chosen()}
+
+    def chosen(self) -> dict[str, Any]:
+        """The values the experiment chose where the config says `auto` or leaves a value
+        unset: the start q0 [rad], the traced frame and axes of a task output, the PD
+        gains (a diagonal as its values, else the full matrix)."""
+        nv = len(self.runner.q0)
+        out: dict[str, Any] = {"q0": _plain(self.runner.q0)}
+        if hasattr(self.output, "frame"):
+            out["output"] = {"frame": self.output.frame,
+                             "axes": ["xyz"[a] for a in self.output.axes]}
+        K = getattr(self.feedback, "K", None)
+        if K is not None and K.shape[1] == 2 * K.shape[0]:
+            m = K.shape[0]
+            out["feedback"] = {"Kp": _matrix(K[:, :m]), "Kv": _matrix(K[:, m:])}
+        elif K is not None and K.shape == (nv, nv):
+            out["feedback"] = {"Kv": _matrix(-K)}
+        return out
+
+
+def _plain(a: np.ndarray) -> list[float]:
+    return [float(f"{x:.12g}") for x in np.asarray(a, float).ravel()]
+
+
+def _matrix(K: np.ndarray) -> list[float] | list[list[float]]:
+    """A gain as the config writes it: its diagonal when it is diagonal, else its rows."""
+    if np.array_equal(K, np.diag(np.diag(K))):
+        return _plain(np.diag(K))
+    return [_plain(row) for row in K]
 
 
 def build_output(cfg: Config, robot: Robot, theta0: np.ndarray | None = None) -> OutputMap:

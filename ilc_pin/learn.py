@@ -81,7 +81,7 @@ def run_config(config_path: "str | Path | Config", out: str | Path | None = None
             from ilc_pin.session.external import run_external
 
             return run_external(cfg, out_dir, resume, on_trial), out_dir
-        summary = experiment.loop.run(out_dir, cfg.resolved(), resume=resume,
+        summary = experiment.loop.run(out_dir, experiment.resolved_config, resume=resume,
                                       on_trial=on_trial, on_resume=resuming)
     if summary["stop_reason"] == "diverged" and summary["iterations"] == 0:
         from ilc_pin.model.gains import plant_alone_unstable

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -70,3 +71,34 @@ def test_the_robot_placeholder_of_a_name_is_the_robots_short_name(source, label)
     from ilc_pin.config.sections import _with_robot_name
 
     assert _with_robot_name(data)["name"] == f"{label}_task_circle"
+
+
+def test_a_runs_config_yaml_records_what_auto_became_and_runs_again_as_it_is(
+        tmp_path: Path) -> None:
+    from ilc_pin.config.sections import load_config
+    from ilc_pin.learn import run_config
+    from ilc_pin.model.gains import gain_matrix
+
+    text = (TEMPLATES / "task_circle.yaml").read_text().replace("source: panda",
+                                                                "source: planar_3link")
+    (tmp_path / "mine.yaml").write_text(text)
+    summary, out = run_config(tmp_path / "mine.yaml", tmp_path / "run",
+                              overrides=["stop.max_iterations=0", "time.T=0.2"])
+    stored = yaml.safe_load((out / "config.yaml").read_text())
+    chosen = stored["chosen"]
+    assert stored["output"]["frame"] in (None, "auto") and stored["feedback"]["Kp"] == "auto"
+    exp = build_experiment(load_config(out / "config.yaml"))  # the stored file is a config
+    assert chosen["output"] == {"frame": exp.output.frame,
+                                "axes": ["xyz"[a] for a in exp.output.axes]}
+    np.testing.assert_allclose(chosen["q0"], exp.runner.q0, rtol=1e-11)
+    m = len(exp.output.axes)
+    np.testing.assert_allclose(gain_matrix(chosen["feedback"]["Kp"], m, m, "Kp"),
+                               exp.feedback.K[:, :m], rtol=1e-11)
+    # the chosen values, copied into their sections, give the same experiment
+    data = yaml.safe_load(text)
+    data["initial_state"] = {"q0": chosen["q0"]}
+    data["output"].update(chosen["output"])
+    data["feedback"].update(chosen["feedback"])
+    again = build_experiment(parse_config(data))
+    np.testing.assert_allclose(again.feedback.K, exp.feedback.K, rtol=1e-9)
+    np.testing.assert_allclose(again.runner.q0, exp.runner.q0, rtol=1e-11)

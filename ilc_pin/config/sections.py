@@ -700,6 +700,11 @@ class Config(Strict):
     overrides: list[str] = []
     """The `PATH=VALUE` overrides this config was made with (`ilc-pin run --set`, sweep
     members): a record only, the values above already include them."""
+    chosen: dict[str, Any] | None = None
+    """Written by ilc-pin into a run's config.yaml: what each `auto` or unset value became
+    (q0, a task output's frame and axes, the PD gains; `Experiment.chosen`). A record
+    only: a config that carries it runs as if it were absent; copy a value into its
+    section to reuse it."""
 
     def resolved(self) -> dict[str, Any]:
         """The config with every default filled in, as plain data (written to config.yaml)."""

@@ -451,7 +451,10 @@ def summary_mismatch(summary: dict[str, Any], J: list[float],
 
 def config_changes(old: Any, new: Any, path: str = "", limit: int = 8) -> list[str]:
     """The differences between two resolved configs as "dotted.path: old -> new" (at most
-    `limit`, then "... and k more")."""
+    `limit`, then "... and k more"). The `chosen` record (what `auto` became) is compared
+    only when both have it: a folder written before it existed still resumes."""
+    if isinstance(old, dict) and isinstance(new, dict) and ("chosen" in old) != ("chosen" in new):
+        old, new = ({k: v for k, v in d.items() if k != "chosen"} for d in (old, new))
     found: list[str] = []
     _diff(old, new, path, found)
     if len(found) > limit:
