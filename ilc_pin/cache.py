@@ -19,13 +19,21 @@ def cache_root() -> Path:
 
 
 def touch(path: Path) -> bool:
-    """Create an empty marker file (and its folders); False if the cache is not writable."""
+    """Create an empty marker file (and its folders below the cache root, real folders
+    only); False if the cache is not writable or a link is in the way (never followed)."""
+    from .errors import ResultsError
+    from .safe_fs import open_write
+
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.touch()
-    except OSError:
+        open_write(path, cache_root()).close()
+    except (OSError, ResultsError):
         return False
     return True
+
+
+def marked(path: Path) -> bool:
+    """True if the marker `path` exists as a regular file (a link there does not count)."""
+    return os.path.isfile(path) and not os.path.islink(path)
 
 
 def installed_version(package: str) -> str | None:

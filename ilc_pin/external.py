@@ -30,6 +30,7 @@ pending command again. A command the safety gate refuses stops the run with `ref
 
 from __future__ import annotations
 
+import collections
 import importlib
 import logging
 import os
@@ -44,7 +45,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from . import results
+from . import results, safe_fs
 from .config import Config, ExternalCfg
 from .errors import ConfigError, IlcError, MeasuredDataError, ResultsError
 from .loop import Progress
@@ -55,6 +56,10 @@ log = logging.getLogger(__name__)
 ROBOT_DIR = "robot"
 #: File name suffix of each measured format ("ros2": a ROS 2 bag folder).
 SUFFIX = {"csv": ".csv", "npz": ".npz", "bag": ".bag", "ros2": ""}
+#: Bytes of a robot program's output kept per attempt (its last ones, in
+#: robot/trial_<i>.log): enough for any traceback or fault report, bounded whatever the
+#: program prints (a program printing every sample of a 30-minute 1 kHz log writes ~100 MB).
+LOG_TAIL = 1 << 20
 
 
 class RobotFailed(IlcError):
@@ -106,6 +111,10 @@ def object_player(cfg: ExternalCfg, joint_names: tuple[str, ...]) -> Player:
         sys.path.insert(0, str(cfg.cwd))  # a robot module next to the config imports
     try:
         module = importlib.import_module(module_name)
+    except SystemExit as exc:  # the robot code ended itself: the robot side failed
+        raise RobotFailed(f"{path}: importing module '{module_name}' called "
+                          f"sys.exit({safe_fs.shown(repr(exc.code))}); the robot side ended "
+                          "itself before the first trial (see its output above)") from None
     except Exception as exc:  # ImportError, or any error the module raises on import
         raise ConfigError(f"{path}: cannot import module '{module_name}': "
                           f"{type(exc).__name__}: {exc}. Give an importable module (on "
@@ -124,6 +133,9 @@ def object_player(cfg: ExternalCfg, joint_names: tuple[str, ...]) -> Player:
                                     and not callable(getattr(target, "play", None))):
         try:
             target = target(**cfg.options)
+        except SystemExit as exc:
+            raise RobotFailed(f"{path}: calling {cfg.object}(**options) called "
+                              f"sys.exit({safe_fs.shown(repr(exc.code))})") from None
         except Exception as exc:
             raise ConfigError(f"{path}: calling {cfg.object}(**options) failed: "
                               f"{type(exc).__name__}: {exc}") from None
@@ -141,6 +153,9 @@ def object_player(cfg: ExternalCfg, joint_names: tuple[str, ...]) -> Player:
             if callable(getattr(robot, "start", None)):
                 robot.start(command.q0.copy(), command.v0.copy())
             out = robot.play(command)
+        except SystemExit as exc:  # not this process's exit: the robot side failed
+            raise RobotFailed(f"{cfg.object} called sys.exit({safe_fs.shown(repr(exc.code))}) "
+                              f"in trial {command.iteration}") from None
         except Exception as exc:
             raise RobotFailed(f"{cfg.object} raised {type(exc).__name__} in trial "
                               f"{command.iteration}: {exc}") from exc
@@ -193,17 +208,23 @@ def program_argv(cfg: ExternalCfg) -> list[str]:
 
 
 def program_player(cfg: ExternalCfg, out_dir: Path) -> Player:
-    """The player of `program: [...]`: one run per trial, measured file in out_dir/robot/."""
+    """The player of `program: [...]`: one run per trial, measured file in out_dir/robot/.
+
+    Nothing is reached through a link: out_dir/robot must be a real folder, a file or link
+    left at the measured file's name by an earlier, failed attempt is removed itself (a link,
+    never what it points to), and a measured file the program leaves as a link is refused.
+    The output log of an earlier attempt is kept as trial_<i>.attempt_<k>.log."""
     argv0 = program_argv(cfg)
+    out_dir = Path(os.path.abspath(out_dir))  # absolute for the program; links not resolved
     robot_dir = out_dir / ROBOT_DIR
 
     def play(command: Command) -> Any:
         i = command.iteration
-        robot_dir.mkdir(parents=True, exist_ok=True)
-        measured = (robot_dir / f"trial_{i:04d}{SUFFIX[cfg.measured_format]}").resolve()
-        _remove(measured)  # a file left by an earlier, failed attempt is not this trial's
-        fields = {"command": str(command.path.resolve()), "measured": str(measured),
-                  "iteration": str(i), "session": str(out_dir.resolve())}
+        safe_fs.folders(out_dir, robot_dir)
+        measured = robot_dir / f"trial_{i:04d}{SUFFIX[cfg.measured_format]}"
+        safe_fs.remove(measured, out_dir)  # an earlier, failed attempt's file is not this trial's
+        fields = {"command": os.path.abspath(command.path), "measured": str(measured),
+                  "iteration": str(i), "session": str(out_dir)}
         argv = [a.format(**fields) if "{" in a else a for a in argv0]
         if not any("{command}" in a or "{measured}" in a for a in argv0):
             argv += [fields["command"], fields["measured"]]
@@ -211,7 +232,14 @@ def program_player(cfg: ExternalCfg, out_dir: Path) -> Player:
                             "ILC_PIN_MEASURED": fields["measured"],
                             "ILC_PIN_ITERATION": fields["iteration"]}
         output = robot_dir / f"trial_{i:04d}.log"
-        _run(argv, env, cfg, output, i)
+        _keep_attempt(output, out_dir)
+        _run(argv, env, cfg, output, i, out_dir)
+        link = safe_fs.links_below(out_dir, measured)
+        if link is not None:
+            raise RobotFailed(f"the robot program left {link} as a symbolic link in trial {i}; "
+                              "ilc-pin reads measured files in its result folder only as real "
+                              f"files: the program must write the {cfg.measured_format} log "
+                              f"itself at {measured} (output in {output})")
         if not measured.exists():
             raise RobotFailed(f"the robot program finished trial {i} but wrote no measured "
                               f"file {measured}; it must write the {cfg.measured_format} log "
@@ -220,37 +248,94 @@ def program_player(cfg: ExternalCfg, out_dir: Path) -> Player:
     return play
 
 
-def _remove(path: Path) -> None:
-    if path.is_dir():
-        shutil.rmtree(path)
-    elif path.exists():
-        path.unlink()
+def _keep_attempt(output: Path, root: Path) -> None:
+    """Move the output log of an earlier attempt at this trial to <name>.attempt_<k>.log
+    (k = 1, 2, ...), so a retried trial keeps the log that says why it failed."""
+    if not os.path.lexists(output):
+        return
+    safe_fs.folders(root, output.parent, create=False)
+    k = 1
+    while os.path.lexists(kept := output.with_name(f"{output.stem}.attempt_{k}.log")):
+        k += 1
+    os.rename(output, kept)  # renames a link itself, never what it points to
 
 
 def _run(argv: list[str], env: Mapping[str, str], cfg: ExternalCfg, output: Path,
-         i: int) -> None:
-    """Run the program once, its stdout and stderr into `output`; RobotFailed on a non-zero
-    exit or past the timeout (then its whole process group is killed)."""
-    with open(output, "wb") as sink:
-        try:
-            proc = subprocess.Popen(argv, cwd=cfg.cwd, env=dict(env), stdout=sink,
-                                    stderr=subprocess.STDOUT, start_new_session=True)
-        except OSError as exc:
-            raise RobotFailed(f"cannot start the robot program {argv[0]}: {exc}") from None
-        try:
-            code = proc.wait(timeout=cfg.timeout)
-        except subprocess.TimeoutExpired:
-            _kill(proc)
-            raise RobotFailed(f"the robot program did not finish trial {i} within "
-                              f"plant.external.timeout = {cfg.timeout:g} s and was stopped "
-                              f"(output in {output})") from None
-        except BaseException:  # Ctrl-C: do not leave the robot program running
-            _kill(proc)
-            raise
+         i: int, root: Path) -> None:
+    """Run the program once; the last LOG_TAIL bytes of its stdout and stderr go to `output`.
+    RobotFailed on a non-zero exit or past the timeout (then its whole process group is
+    killed)."""
+    try:
+        proc = subprocess.Popen(argv, cwd=cfg.cwd, env=dict(env), stdin=subprocess.DEVNULL,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+    except OSError as exc:
+        raise RobotFailed(f"cannot start the robot program {safe_fs.shown(argv[0])}: "
+                          f"{exc.strerror or exc}") from None
+    tail = _Tail(proc)
+    try:
+        code = proc.wait(timeout=cfg.timeout)
+    except subprocess.TimeoutExpired:
+        _kill(proc)
+        tail.save(output, root)
+        raise RobotFailed(f"the robot program did not finish trial {i} within "
+                          f"plant.external.timeout = {cfg.timeout:g} s and was stopped "
+                          f"(output in {output})") from None
+    except BaseException:  # Ctrl-C: do not leave the robot program running
+        _kill(proc)
+        tail.save(output, root)
+        raise
+    tail.save(output, root)
     if code != 0:
-        tail = _tail(output)
+        last = tail.last_lines()
         raise RobotFailed(f"the robot program exited with code {code} in trial {i}"
-                          + (f": {tail}" if tail else "") + f" (output in {output})")
+                          + (f": {last}" if last else "") + f" (output in {output})")
+
+
+class _Tail:
+    """The last LOG_TAIL bytes a program writes to its stdout/stderr pipe, read by a
+    thread (memory bounded whatever it writes)."""
+
+    def __init__(self, proc: subprocess.Popen) -> None:
+        import threading
+
+        self.chunks: collections.deque[bytes] = collections.deque()
+        self.text = b""
+        self.kept = self.total = 0
+        self.stream = proc.stdout
+        self.thread = threading.Thread(target=self._read, daemon=True,
+                                       name="ilc_pin-robot-output")
+        self.thread.start()
+
+    def _read(self) -> None:
+        assert self.stream is not None
+        while chunk := self.stream.read1(1 << 16):
+            self.chunks.append(chunk)
+            self.kept += len(chunk)
+            self.total += len(chunk)
+            while self.kept - len(self.chunks[0]) >= LOG_TAIL:
+                self.kept -= len(self.chunks.popleft())
+
+    def data(self) -> bytes:
+        # a grandchild that escaped the process group may hold the pipe: do not wait for it
+        self.thread.join(timeout=5.0)
+        data = b"".join(list(self.chunks))[-LOG_TAIL:]
+        if self.total > len(data):
+            data = (f"[ilc-pin: the first {self.total - len(data)} bytes of "
+                    f"{self.total} were cut; the last {len(data)} are kept]\n").encode() + data
+        return data
+
+    def save(self, output: Path, root: Path) -> None:
+        """Write the kept tail to `output` (never through a link)."""
+        self.text = self.data()
+        try:
+            safe_fs.write_bytes(output, self.text, root, fsync=False)
+        except OSError as exc:
+            log.warning("cannot write the robot program's output to %s: %s", output, exc)
+
+    def last_lines(self, lines: int = 3) -> str:
+        text = self.text.decode(errors="replace").strip().splitlines()
+        return safe_fs.shown(" | ".join(text[-lines:]))
 
 
 def _kill(proc: subprocess.Popen) -> None:
@@ -259,14 +344,6 @@ def _kill(proc: subprocess.Popen) -> None:
     except ProcessLookupError:
         pass
     proc.wait()
-
-
-def _tail(path: Path, lines: int = 3) -> str:
-    try:
-        text = path.read_text(errors="replace").strip().splitlines()
-    except OSError:
-        return ""
-    return " | ".join(text[-lines:])
 
 
 # ---- the loop -----------------------------------------------------------------------------
@@ -288,8 +365,11 @@ def run_external(cfg: Config, out_dir: Path, resume: bool = False,
     if player is None:
         ext = cfg.plant.external
         assert ext is not None
-        player = (object_player(ext, names) if ext.object is not None
-                  else program_player(ext, out_dir))
+        try:
+            player = (object_player(ext, names) if ext.object is not None
+                      else program_player(ext, out_dir))
+        except RobotFailed as exc:  # the robot code ended itself on import
+            return _stop(session, out_dir, "robot_failed", str(exc))
     start = time.perf_counter()
     first = session.step()
     if first.refused:
@@ -326,8 +406,8 @@ def _as_file(measured: Any, out_dir: Path, i: int) -> Path:
         return measured
     from .logwriters import write_npz
 
-    (out_dir / ROBOT_DIR).mkdir(parents=True, exist_ok=True)
-    return write_npz(out_dir / ROBOT_DIR / f"trial_{i:04d}.npz", measured)
+    path = safe_fs.check_path(out_dir / ROBOT_DIR / f"trial_{i:04d}.npz", out_dir)
+    return write_npz(path, measured)
 
 
 def _read_summary(out_dir: Path) -> dict[str, Any]:

@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from ._version import __version__
+from .safe_fs import links_below
 from .learning.base import LearnerModel
 from .learning.linearization import Linearization
 from .learning.norm_optimal import RiccatiGains
@@ -68,6 +69,10 @@ class LinearizationCache:
         import zipfile  # here: a run without a session never needs it (start-up time)
 
         path = self.dir / file_name(key)
+        if links_below(self.dir, path) is not None:  # never read through a link in a session
+            log.warning("the cached linearization %s is reached through a symbolic link; "
+                        "not reading it", path)
+            return None
         if not path.is_file():
             return None
         try:

@@ -24,11 +24,13 @@ from __future__ import annotations
 import errno
 import fcntl
 import os
+import stat
 import threading
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
+from . import safe_fs
 from .errors import ResultsError
 
 LOCK_NAME = ".lock"
@@ -110,14 +112,27 @@ def _acquire(directory: Path, purpose: str) -> int:
 
 
 def _open(path: Path) -> int:
+    """The lock file's descriptor, never through a link (the pid is written into it, so a
+    link to another file would truncate that file): a link or a non-regular file at
+    DIR/.lock is a ResultsError."""
+    safe_fs.refuse_link(path, "lock")
+    flags = os.O_CLOEXEC | os.O_NOFOLLOW | os.O_NONBLOCK  # NONBLOCK: a FIFO made meanwhile
     try:
-        return os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | flags, 0o644)
     except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise safe_fs.link_error(path, "lock") from None
         # A read-only folder that already has its .lock can still be locked (flock works
         # on a read-only descriptor), so e.g. a resume with nothing to do can succeed.
         if exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM) and path.is_file():
-            return os.open(path, os.O_RDONLY | os.O_CLOEXEC)
-        raise
+            fd = os.open(path, os.O_RDONLY | flags)
+        else:
+            raise
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise ResultsError(f"cannot lock {safe_fs.shown(path)}: it is not a regular file; "
+                           "remove it (ilc-pin makes a new one)")
+    return fd
 
 
 def _why(exc: OSError) -> str:

@@ -8,12 +8,11 @@ reader never sees half a file.
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-from . import rosbag
+from . import rosbag, safe_fs
 from .errors import MeasuredDataError
 from .measured import MeasuredLog
 
@@ -87,7 +86,8 @@ class _atomic:
         self.path = path
 
     def __enter__(self) -> str:
-        fd, self.tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", dir=self.path.parent)
+        # never through a link: one at path is refused, the temporary is O_EXCL (safe_fs)
+        fd, self.tmp = safe_fs.temporary_beside(self.path)
         os.close(fd)
         return self.tmp
 

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import json
-import shutil
 import time
 from pathlib import Path
 from typing import Any, Callable
 
+from . import safe_fs
 from .config import load_config
 from .errors import ResultsError
 
@@ -55,8 +55,7 @@ def reproduce(configs: list[Path], out: Path, echo: Callable[[str], None] | None
     tasks = []
     for i, cfg in enumerate(cfgs):
         run_dir = out / str(cfg.name)
-        if run_dir.exists():
-            shutil.rmtree(run_dir)
+        _clear(run_dir, out)
         tasks.append(Task(str(cfg.name), cfg.resolved(), run_dir, Member(i, {}, ())))
     start = time.perf_counter()
     finished = 0
@@ -85,8 +84,24 @@ def reproduce(configs: list[Path], out: Path, echo: Callable[[str], None] | None
             + "\n")
     from .plots.report import report_section  # matplotlib loads only here
 
-    table.write_text(text + report_section(out, run_dirs, echo, run_figures))
+    safe_fs.write_bytes(table, (text + report_section(out, run_dirs, echo, run_figures)
+                                ).encode(), out, fsync=False)
     return table
+
+
+def _clear(run_dir: Path, out: Path) -> None:
+    """Remove the earlier run in out/<name>/ (a link there goes itself, never its target);
+    refuse a folder that is not an ilc-pin result folder (it was not made by reproduce)."""
+    if safe_fs.is_link(run_dir) or not run_dir.exists():
+        safe_fs.remove(run_dir, out)
+        return
+    if not run_dir.is_dir() or not ((run_dir / "config.yaml").is_file()
+                                    or (run_dir / "summary.json").is_file()
+                                    or not any(run_dir.iterdir())):
+        raise ResultsError(f"refusing to replace {safe_fs.shown(run_dir)}: it is not an "
+                           "ilc-pin result folder (no config.yaml or summary.json), so "
+                           "reproduce did not make it; move it away or choose another --out")
+    safe_fs.remove(run_dir, out)
 
 
 def _summary(folder: Path) -> dict[str, Any]:

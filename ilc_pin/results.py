@@ -22,14 +22,12 @@ name; leftover temporaries are removed by the next writer (`remove_leftovers`).
 
 from __future__ import annotations
 
-import errno
 import json
 import logging
 import math
 import os
 import re
 import stat
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterator
@@ -37,6 +35,8 @@ from typing import Any, Callable, Iterator
 import numpy as np
 import yaml
 
+from . import safe_fs
+from .safe_fs import write_failure
 from .errors import ResultsError
 from .npz import npz_bytes
 from .safe_yaml import dump_yaml
@@ -58,37 +58,25 @@ UNFINISHED = ("running", "interrupted")
 
 # ---- writing ---------------------------------------------------------------------------
 
-def write_failure(path: Path, exc: OSError) -> str:
-    """One paragraph on why `path` could not be written and what to do."""
-    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
-        why = "the disk is full (or the quota is used up); free some space or write elsewhere"
-    elif exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
-        why = ("the folder is not writable (read-only file system or no permission); "
-               "write to another folder")
-    else:
-        why = exc.strerror or str(exc)
-    return (f"cannot write {path}: {why}. Nothing was half-written: the files written "
-            "before are unchanged")
-
-
 def atomic_write(path: str | Path, write: Callable[[Any], Any], suffix: str = "",
-                 writer: Writer | None = None) -> Path:
+                 writer: Writer | None = None, root: str | Path | None = None) -> Path:
     """Write through a temporary file in the same folder (fsync), then rename over `path`:
     readers see the old file or the whole new one, never a part. With a `Writer`, the
     fsync and rename happen in its background threads. An OSError (disk full, read-only
-    folder) is a `ResultsError`; the temporary file is removed."""
+    folder) is a `ResultsError`; the temporary file is removed. Never through a link: a
+    link at `path`, or among its folders below `root` (default: its own folder, e.g. the
+    result folder for DIR/trials/trial_0000.npz), is a `ResultsError` (`safe_fs`)."""
     path = Path(path)
+    root = None if root is None else Path(root)
     if writer is not None:
         try:
-            writer.write(path, write, suffix)
+            writer.write(path, write, suffix, root)
         except OSError as exc:
             raise ResultsError(write_failure(path, exc)) from exc
         return path
     tmp: str | None = None
     try:
-        if not path.parent.is_dir():
-            path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+        fd, tmp = safe_fs.temporary_beside(path, suffix, root)
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()
@@ -119,7 +107,7 @@ def write_trial(directory: Path, trial: Trial, writer: Writer | None = None) -> 
                "phase": np.str_(trial.phase), "index": np.int64(trial.index)}
     data = npz_bytes(arrays)
     return atomic_write(trial_path(directory, trial.index), lambda f: f.write(data), ".npz",
-                        writer)
+                        writer, directory)
 
 
 def write_json(path: Path, data: dict[str, Any], writer: Writer | None = None) -> None:
@@ -140,10 +128,14 @@ def finite_or_none(x: float) -> float | None:
 def remove_leftovers(directory: Path) -> list[Path]:
     """Delete the temporary files a killed writer left in a result folder; returns them.
     Only the folder's writer (the holder of its lock) may call this."""
-    found = [p for pattern in LEFTOVERS for p in Path(directory).glob(pattern) if p.is_file()]
+    directory = Path(directory)
+    # glob would walk through a link at DIR/trials: such a folder is refused, not entered
+    safe_fs.folders(directory, directory / "trials", create=False, action="clean up")
+    found = [p for pattern in LEFTOVERS for p in directory.glob(pattern)
+             if p.is_symlink() or p.is_file()]
     for p in found:
         try:
-            p.unlink()
+            safe_fs.remove(p, directory)  # a link is removed itself, never what it points to
         except FileNotFoundError:
             pass
         except OSError as exc:
@@ -171,20 +163,22 @@ def clear_run(directory: Path) -> int:
                            "missing or not an ilc-pin config); delete its contents yourself "
                            "or choose another --out folder")
     files = []
+    if safe_fs.is_link(trials):
+        raise safe_fs.link_error(trials, "--restart in", d)
     if trials.exists():
         if not trials.is_dir():
             raise ResultsError(refuse + f"{trials} is not a folder; remove it yourself")
         for p in trials.iterdir():
             ours = TRIAL_NAME.fullmatch(p.name) or p.match(".trial_*.npz.*")
-            if not ours or p.is_dir():
+            if not ours or (p.is_dir() and not p.is_symlink()):
                 raise ResultsError(refuse + f"{p} was not written by ilc-pin; remove it "
                                    "yourself or choose another --out folder")
             files.append(p)
-    files += [p for p in (d / "summary.json", d / "config.yaml") if p.exists()]
+    files += [p for p in (d / "summary.json", d / "config.yaml") if os.path.lexists(p)]
     files += [p for pattern in LEFTOVERS[:2] for p in d.glob(pattern)]
     try:
         for p in files:
-            p.unlink()
+            os.unlink(p)  # a file, or a link itself: never what a link points to
         if trials.exists():
             trials.rmdir()
     except OSError as exc:

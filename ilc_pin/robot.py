@@ -22,7 +22,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .cache import cache_root, installed_version, touch
+from .cache import cache_root, installed_version, marked, touch
 from .errors import RobotError
 from .registry import (data_package_share, entry, entry_path, in_data_package,
                        is_known_name, known_robot_names, unknown_name_message)
@@ -141,7 +141,7 @@ def validate_urdf(path: Path) -> None:
         stamp = urdf_stamp(path)
     except OSError as exc:
         raise RobotError(f"cannot read URDF {path}: {exc}") from exc
-    if stamp.exists():
+    if marked(stamp):
         return
     check_urdf(path)
     if not touch(stamp):

@@ -202,6 +202,7 @@ def write_bag(path: str | Path, t: np.ndarray, q: np.ndarray, joint_names: Seque
     if (ns <= 0).any():
         raise MeasuredDataError("a bag needs positive time stamps; shift t (e.g. to Unix time)")
     empty = np.zeros(0)
+    _replaceable(path)
     tmp = Path(tempfile.mkdtemp(prefix=".tmp-", dir=path.parent))
     out = tmp / path.name
     try:
@@ -236,9 +237,30 @@ def write_bag(path: str | Path, t: np.ndarray, q: np.ndarray, joint_names: Seque
                                  velocity=empty if v is None else np.asarray(v[k], np.float64),
                                  effort=empty if u is None else np.asarray(u[k], np.float64))
                 writer.write(conn, int(stamp), serialize(msg, JOINT_STATE))
-        if path.is_dir():
-            shutil.rmtree(path)
+        if os.path.isdir(path) and not os.path.islink(path):
+            shutil.rmtree(path)  # a bag folder (`_replaceable`), rmtree never follows links
         os.replace(out, path)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return path
+
+
+#: What a ROS 2 bag folder holds; any other file in a folder at the bag's path stays.
+_BAG_FILES = (".yaml", ".db3", ".mcap", ".db3-shm", ".db3-wal", ".zstd")
+
+
+def _replaceable(path: Path) -> None:
+    """Refuse to replace what a bag writer did not make: a link at path (never followed)
+    or a folder that is not a ROS 2 bag (metadata.yaml and bag files only)."""
+    from .safe_fs import refuse_link, shown
+
+    refuse_link(path, "write the bag")
+    if not path.is_dir():
+        return
+    entries = list(path.iterdir())
+    if not (path / "metadata.yaml").is_file() or any(
+            e.is_symlink() or not e.is_file() or not e.name.endswith(_BAG_FILES)
+            for e in entries):
+        raise MeasuredDataError(f"{shown(path)} is a folder that is not a ROS 2 bag (no "
+                                "metadata.yaml, or other files in it); a bag replaces only a "
+                                "bag folder: give another path")

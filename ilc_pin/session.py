@@ -47,7 +47,7 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
-from . import results
+from . import results, safe_fs
 from .channel import robot_gains
 from .config import Config, load_config, parse_config
 from .errors import IlcError, LinearizationError, ResultsError
@@ -168,20 +168,22 @@ class _Transaction:
     def __init__(self, directory: Path) -> None:
         self.dir = directory
         self.stage = directory / PENDING
-        if self.stage.exists():
-            shutil.rmtree(self.stage)
-        self.stage.mkdir(parents=True)
+        safe_fs.remove(self.stage, directory)  # a link there goes itself, not its target
+        safe_fs.folders(directory, self.stage)
         self.ops: list[list[str]] = []
 
     def path(self, rel: str) -> Path:
-        """Where to stage the file that will be DIR/rel (its folder exists)."""
+        """Where to stage the file that will be DIR/rel (its folder exists, real folders
+        only; its final place is checked for links before anything is staged)."""
+        safe_fs.folders(self.dir, (self.dir / rel).parent, create=False, action="write into")
+        safe_fs.refuse_link(self.dir / rel)
         self.ops.append(["move", rel])
         p = self.stage / rel
-        p.parent.mkdir(parents=True, exist_ok=True)
+        safe_fs.folders(self.stage, p.parent)
         return p
 
     def write_bytes(self, rel: str, data: bytes) -> None:
-        with open(self.path(rel), "wb") as f:
+        with safe_fs.open_write(self.path(rel), self.stage) as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
@@ -210,32 +212,36 @@ def _apply(directory: Path) -> None:
     stage = directory / PENDING
     ops = json.loads((stage / "manifest.json").read_text())["ops"]
     for op, rel in ops:
+        if Path(rel).is_absolute() or ".." in Path(rel).parts:
+            raise ResultsError(f"{stage / 'manifest.json'} names {safe_fs.shown(rel)}, a "
+                               "path outside the session folder; the session is damaged: "
+                               f"remove {stage} to discard the unfinished step")
         src, dst = stage / rel, directory / rel
         if op == "delete":
-            if dst.is_dir():
-                shutil.rmtree(dst)
-            else:
-                dst.unlink(missing_ok=True)
+            safe_fs.remove(dst, directory)  # a link itself, never what it points to
             continue
-        if not src.exists():  # moved before an interruption
+        if not os.path.lexists(src):  # moved before an interruption
             continue
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        if dst.is_dir():
+        safe_fs.folders(directory, dst.parent)  # DIR/commands -> elsewhere is refused
+        if os.path.isdir(dst) and not os.path.islink(dst):
             shutil.rmtree(dst)
-        os.replace(src, dst)
+        os.replace(src, dst)  # replaces the name: a link there is replaced, not followed
     (stage / "manifest.json").unlink()
-    shutil.rmtree(stage, ignore_errors=True)
+    safe_fs.remove(stage, directory)
 
 
 def recover(directory: Path) -> None:
     """Finish a committed step (its manifest exists) or discard an uncommitted one."""
     stage = Path(directory) / PENDING
+    if os.path.islink(stage):  # never take (or move) files from where a link points
+        log.warning("removing the link %s: a step stages its files in a real folder", stage)
+        os.unlink(stage)
     if (stage / "manifest.json").is_file():
         log.warning("finishing the interrupted step in %s", directory)
         _apply(Path(directory))
-    elif stage.exists():
+    elif os.path.lexists(stage):
         log.warning("discarding the unfinished step in %s", directory)
-        shutil.rmtree(stage)
+        safe_fs.remove(stage, directory)
 
 
 # ---- the session ----------------------------------------------------------------------
@@ -455,6 +461,16 @@ class Session:
 
         if isinstance(measured, (str, Path)):
             path = Path(measured)
+            link = safe_fs.links_below(self.dir, path)
+            if link is not None:  # e.g. DIR/robot/trial_0003.csv left as a link
+                from .errors import MeasuredDataError
+
+                raise MeasuredDataError(
+                    f"{safe_fs.shown(path)} is inside the session folder {safe_fs.shown(self.dir)}"
+                    f" but {safe_fs.shown(link)} is a symbolic link; a measured file in a "
+                    "session or result folder must be a real file there (ilc-pin never "
+                    "follows links in its folders): copy the log itself there, or give its "
+                    "real path outside the folder")
             log_ = read_measured(path, self.names, self.config.measurement.topic)
             return log_, file_digest(path), path.name
         return measured, None, str(getattr(measured, "source", "log"))

@@ -14,21 +14,22 @@ every submitted file is durable at its name, and re-raises the first error.
 from __future__ import annotations
 
 import os
-import tempfile
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
+
+from . import safe_fs
 
 #: Worker threads: enough fsyncs in flight to share commits; they only wait on the disk.
 THREADS = 4
 
 
-def temporary_file(path: Path, write: Callable[[Any], Any], suffix: str) -> str:
+def temporary_file(path: Path, write: Callable[[Any], Any], suffix: str,
+                   root: Path | None = None) -> str:
     """Write through `write(file)` into a new temporary file beside path; returns its
-    name. Nothing is fsynced or renamed yet."""
-    if not path.parent.is_dir():  # a stat: mkdir on an existing folder waits for its lock
-        path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    name. Nothing is fsynced or renamed yet. The folders below `root` (default: path's
+    own folder) must be real folders and path not a link (`safe_fs.check_path`)."""
+    fd, tmp = safe_fs.temporary_beside(path, suffix, root)
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
@@ -46,11 +47,12 @@ class Writer:
         self._last: Future[None] | None = None
         self._pending: list[Future[None]] = []
 
-    def write(self, path: Path, write: Callable[[Any], Any], suffix: str) -> None:
+    def write(self, path: Path, write: Callable[[Any], Any], suffix: str,
+              root: Path | None = None) -> None:
         """Write path atomically: its content now, durable at its name soon (by close()).
         Raises the error of an earlier write that failed."""
         self._raise_failures()
-        tmp = temporary_file(path, write, suffix)
+        tmp = temporary_file(path, write, suffix, root)
         before = self._last
         future = self._pool.submit(self._commit_after, tmp, path, before)
         self._last = future

@@ -28,6 +28,8 @@ from pathlib import Path
 from types import ModuleType
 
 from ..cache import cache_root
+from ..errors import ResultsError
+from ..safe_fs import remove, write_bytes
 
 log = logging.getLogger(__name__)
 
@@ -196,13 +198,11 @@ def _write_stamp(target: Path, toolchain: Toolchain, ext: Extension = ROLLOUT) -
     libs = [Path(toolchain.lib_dir) / f"lib{lib}.so" for lib in toolchain.libs]
     files = {str(p): _file_state(p) for p in (target, *libs) if p.exists()}
     stamp = stamp_path(ext)
-    tmp = stamp.with_name(f".{stamp.name}.{os.getpid()}")
-    try:
-        tmp.write_text(json.dumps({"module": str(target), "files": files}))
-        os.replace(tmp, stamp)
-    except OSError as exc:  # a read-only cache still works, only slower to start
+    try:  # atomic, never through a link (safe_fs)
+        write_bytes(stamp, json.dumps({"module": str(target), "files": files}).encode(),
+                    cache_root(), fsync=False)
+    except (OSError, ResultsError) as exc:  # a read-only cache still works, slower to start
         log.debug("cannot write %s: %s", stamp, exc)
-        tmp.unlink(missing_ok=True)
 
 
 def stamped_module(ext: Extension = ROLLOUT) -> Path | None:
@@ -267,7 +267,10 @@ def build(force: bool = False, ext: Extension = ROLLOUT) -> BuildReport:
     try:
         report = _compile(toolchain, target, force, ext)
     except BuildError as exc:
-        failed.write_text(str(exc))
+        try:
+            write_bytes(failed, str(exc).encode(), cache_root(), fsync=False)
+        except (OSError, ResultsError) as note:
+            log.debug("cannot write %s: %s", failed, note)
         raise
     failed.unlink(missing_ok=True)
     _write_stamp(target, toolchain, ext)
@@ -300,8 +303,8 @@ def _compile(toolchain: Toolchain, target: Path, force: bool,
         rss_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         _self_check(out, ext)
         tmp.chmod(0o755)  # mkdtemp makes it private; a shared ILC_PIN_CACHE must be readable
-        if force and target.parent.exists():
-            shutil.rmtree(target.parent)
+        if force:
+            remove(target.parent, cache_root())  # a link there goes itself, not its target
         try:
             tmp.rename(target.parent)
         except OSError:  # another process finished the same build first

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..cache import touch
 from .build import cache_root
 
 MARKER = "python-loop-notice-shown"
@@ -24,8 +25,4 @@ def shown() -> bool:
 def mark_shown() -> None:
     """Remember that the fallback was reported; a cache that cannot be written is ignored
     (the notice then repeats, which is harmless)."""
-    try:
-        _marker().parent.mkdir(parents=True, exist_ok=True)
-        _marker().touch()
-    except OSError:
-        pass
+    touch(_marker())  # False (ignored) if not writable; never through a link

@@ -205,6 +205,9 @@ def plot_run(run: Run, out: Path, iterations: Sequence[int | str] | None = None,
              svg: bool = False, echo: Callable[[str], None] | None = None) -> list[Path]:
     """Write every figure of `run` into `out`; returns the files written."""
     S.select_iterations(run, iterations)  # a bad --iterations fails before any drawing
+    from ..safe_fs import folders
+
+    folders(run.directory, out)  # RUN/plots as a link is refused (not written through)
     written = []
     for stem, draw in figures_for(run, iterations).items():
         with styled():

@@ -27,6 +27,9 @@ SHORT = {"converged": "", "max_iterations": "max", "diverged": "div", "singular"
 def plot_sweep(result: SweepResult, out: Path, svg: bool = False,
                echo: Callable[[str], None] | None = None) -> list[Path]:
     """Write the sweep's figures into out; returns the files."""
+    from ..safe_fs import folders
+
+    folders(result.directory, out)  # SWEEP/plots as a link is refused (not written through)
     paths: list[Path] = []
     with styled():
         axes = heatmap_axes(result)

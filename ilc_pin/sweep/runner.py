@@ -20,12 +20,12 @@ import logging
 import math
 import os
 import queue
-import shutil
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
+from .. import safe_fs
 from ..results import write_json
 from .backends import SweepError
 from .member import MEMBER_FILE, ROW_FIELDS, read_row, run_member
@@ -200,6 +200,8 @@ def _pending(sweep: Sweep, out: Path, progress: SweepProgress) -> Iterator[Task]
     resumed, a failed one redone from scratch)."""
     for member in sweep.members():
         folder = member_folder(out, member)
+        # out/members or a member's folder as a link would make the member write elsewhere
+        safe_fs.folders(out, folder, create=False, action="run the sweep member in")
         row = read_row(folder)
         if row is not None and row.get("status") == "done":
             progress.done += 1
@@ -218,7 +220,7 @@ def _remove(folder: Path) -> None:
     with folder_lock(folder, "sweep coordinator"):
         for child in folder.iterdir():
             if child.name != ".lock":
-                shutil.rmtree(child) if child.is_dir() else child.unlink()
+                safe_fs.remove(child, folder)  # a link goes itself, never what it points to
 
 
 def _claim(out: Path, identity: dict[str, Any]) -> None:
@@ -251,7 +253,8 @@ def write_table(sweep: Sweep, out: Path,
     counts = {"done": 0, "failed": 0, "converged": 0, "not_run": 0}
     columns = ["member", *sweep.columns, *ROW_FIELDS]
     tmp = out / f".{TABLE_FILE}.tmp"
-    with tmp.open("w", newline="") as f:
+    safe_fs.refuse_link(out / TABLE_FILE)
+    with safe_fs.open_write(tmp, out, "w", newline="") as f:  # never through a link
         writer = csv.writer(f)
         writer.writerow(columns)
         for member in sweep.members():

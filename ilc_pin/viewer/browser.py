@@ -83,8 +83,9 @@ def screenshot_page(html_path: str | Path, png_path: str | Path, t: float | None
     with the scene nodes `hide` (e.g. "/Grid") hidden."""
     from playwright.sync_api import sync_playwright
 
-    png_path = Path(png_path)
-    png_path.parent.mkdir(parents=True, exist_ok=True)
+    from ..safe_fs import check_path, write_bytes
+
+    png_path = check_path(Path(png_path))  # a link at png_path is refused, never followed
     with sync_playwright() as p:
         browser = launch(p)
         try:
@@ -95,7 +96,8 @@ def screenshot_page(html_path: str | Path, png_path: str | Path, t: float | None
             for path in hide:
                 set_visible(page, path, False)
             seek(page, 0.0 if t is None else t)
-            page.screenshot(path=str(png_path))
+            png = page.screenshot()
+            write_bytes(png_path, png, fsync=False)  # atomic, not through a link
         finally:
             browser.close()
     return png_path
