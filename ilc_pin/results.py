@@ -405,6 +405,8 @@ def read_config(directory: Path) -> dict[str, Any]:
 def read_summary(directory: Path) -> dict[str, Any]:
     """DIR/summary.json as a mapping ({} if there is none); `ResultsError` if damaged."""
     path = Path(directory) / "summary.json"
+    if safe_fs.is_link(path):  # it is rewritten next: refused before anything is read
+        raise safe_fs.link_error(path, "read")
     if not path.exists():
         return {}
     try:

@@ -54,10 +54,10 @@ def link_error(link: Path, action: str, path: Path | None = None) -> ResultsErro
     what = "" if path is None or path == link else f" on the way to {shown(path)}"
     return ResultsError(
         f"refusing to {action} {shown(path or link)}: {shown(link)} is a symbolic link"
-        f"{target}{what}. ilc-pin never writes, replaces or removes anything through a link "
-        "in the folders it writes, so what the link points to was not touched. Remove the "
-        f"link (rm {shown(link)}; a folder must be a real folder) and run again, or choose "
-        "another folder")
+        f"{target}{what}. ilc-pin never follows a link inside the folders it writes (it "
+        "would read, overwrite or delete what the link points to), so nothing was touched. "
+        f"Remove the link (rm {shown(link)}; a folder must be a real folder) and run again, "
+        "or choose another folder")
 
 
 def write_failure(path: str | Path, exc: OSError) -> str:

@@ -175,8 +175,13 @@ class _Transaction:
     def path(self, rel: str) -> Path:
         """Where to stage the file that will be DIR/rel (its folder exists, real folders
         only; its final place is checked for links before anything is staged)."""
-        safe_fs.folders(self.dir, (self.dir / rel).parent, create=False, action="write into")
-        safe_fs.refuse_link(self.dir / rel)
+        try:
+            safe_fs.folders(self.dir, (self.dir / rel).parent, create=False,
+                            action="write into")
+            safe_fs.refuse_link(self.dir / rel)
+        except ResultsError:  # nothing is committed: leave the folder as it was
+            safe_fs.remove(self.stage, self.dir)
+            raise
         self.ops.append(["move", rel])
         p = self.stage / rel
         safe_fs.folders(self.stage, p.parent)
