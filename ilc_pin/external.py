@@ -22,10 +22,15 @@ The robot is one of:
   file (command.npz; command.csv beside it) and writes the measured file, within
   `timeout` seconds. "python" as the program's first word is the Python running ilc-pin.
 
-A trial the robot side fails (an exception, a non-zero exit, a timeout, no file or one
-that cannot be read) stops the run with stop reason `robot_failed` and the message in
-the summary's `stop_detail`; every finished trial is kept, and `--resume` plays the
-pending command again. A command the safety gate refuses stops the run with `refused`.
+A trial the robot side fails (an exception or a `sys.exit` in the robot code, also at
+import; a non-zero exit, a timeout, no file, one that cannot be read, or one left as a
+symbolic link) stops the run with stop reason `robot_failed` and the message in the
+summary's `stop_detail`; every finished trial is kept, and `--resume` plays the pending
+command again. A command the safety gate refuses stops the run with `refused`.
+
+A program's stdout and stderr go to robot/trial_<i>.log: its last `LOG_TAIL` bytes (1 MiB;
+a first line says how much was cut). When a trial is played again (`--resume`), the log of
+the earlier attempt is kept as robot/trial_<i>.attempt_<k>.log (k = 1, 2, ...).
 """
 
 from __future__ import annotations

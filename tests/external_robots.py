@@ -4,6 +4,7 @@ command on a simulated arm the learner does not know exactly and logs it as a ro
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -19,13 +20,15 @@ class SimRobot:
 
     returns: "log" (a MeasuredLog), "path" (a CSV file written beside the config), or
     "dict" (t, q, v arrays); fail_at: raise in that trial while the file `marker` does
-    not exist (then creates it, so a resumed run gets past the failure)."""
+    not exist (then creates it, so a resumed run gets past the failure); exit_code: fail
+    by calling sys.exit(exit_code) instead, as robot code that ends itself does."""
 
     def __init__(self, config: str, returns: str = "log", fail_at: int | None = None,
-                 marker: str | None = None) -> None:
+                 marker: str | None = None, exit_code: int | None = None) -> None:
         self.experiment = build_experiment(load_config(config))
         self.folder = Path(config).parent
         self.returns, self.fail_at, self.marker = returns, fail_at, marker
+        self.exit_code = exit_code
         self.starts: list[np.ndarray] = []
 
     def start(self, q0: np.ndarray, v0: np.ndarray) -> None:
@@ -36,6 +39,8 @@ class SimRobot:
         if i == self.fail_at and not (self.marker and Path(self.marker).exists()):
             if self.marker:
                 Path(self.marker).touch()
+            if self.exit_code is not None:
+                sys.exit(self.exit_code)
             raise RuntimeError(f"emergency stop pressed during trial {i}")
         ex = self.experiment
         u_ff = ex.channel.learned(command.command, command.q_ref)

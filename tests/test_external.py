@@ -217,3 +217,61 @@ def test_plant_type_external_needs_its_section(configs, tmp_path, capsys) -> Non
     assert main(["run", str(configs({"type": "external"})), "--out",
                  str(tmp_path / "run")]) == 2
     assert "needs section 'external'" in capsys.readouterr().err
+
+
+# ---- robot code that ends itself; the robot program's output ------------------------------
+
+def test_robot_code_calling_sys_exit_in_play_is_a_robot_failure_and_resume_continues(
+        configs, tmp_path, capsys) -> None:
+    out, marker = tmp_path / "run", tmp_path / "estop-released"
+    path = configs(object_plant(tmp_path, fail_at=2, marker=str(marker), exit_code=7))
+    assert main(["run", str(path), "--out", str(out)]) == 1  # robot_failed, not exit 7
+    s = summary(out)
+    assert s["stop_reason"] == "robot_failed" and "sys.exit(7) in trial 2" in s["stop_detail"]
+    assert len(load_run(out).trials) == 2 and (out / "command.npz").is_file()
+    assert "Traceback" not in capsys.readouterr().err
+    assert main(["run", str(path), "--out", str(out), "--resume"]) == 0
+    assert summary(out)["stop_reason"] == "converged"
+
+
+def test_a_robot_module_calling_sys_exit_on_import_is_a_robot_failure(
+        configs, tmp_path, capsys) -> None:
+    (tmp_path / "exits_on_import.py").write_text(
+        "import sys\nprint('no robot connected')\nsys.exit(7)\n")
+    path = configs({"type": "external", "external": {"object": "exits_on_import:Robot"}})
+    out = tmp_path / "run"
+    assert main(["run", str(path), "--out", str(out)]) == 1
+    s = summary(out)
+    assert s["stop_reason"] == "robot_failed" and "sys.exit(7)" in s["stop_detail"]
+    assert "exits_on_import" in s["stop_detail"] and "Traceback" not in capsys.readouterr().err
+
+
+def test_a_robot_programs_output_is_kept_as_a_bounded_tail(configs, tmp_path) -> None:
+    from ilc_pin.external import LOG_TAIL
+
+    # 3 LOG_TAIL of numbered lines, then a last line and a failure
+    code = (f"import sys\nfor k in range(3 * {LOG_TAIL} // 16): print(str(k).zfill(15))"
+            "\nprint('the last words', flush=True)\nsys.exit(4)")
+    out = tmp_path / "run"
+    assert main(["run", str(configs(program(tmp_path, code))), "--out", str(out)]) == 1
+    log = (out / "robot" / "trial_0000.log").read_bytes()
+    assert LOG_TAIL < len(log) < LOG_TAIL + 200  # the tail and one line saying what was cut
+    first, _, rest = log.partition(b"\n")
+    assert b"were cut" in first and rest.endswith(b"the last words\n")
+    assert summary(out)["stop_detail"].count("the last words") == 1
+
+
+def test_a_retried_trial_keeps_the_log_of_each_failed_attempt(configs, tmp_path) -> None:
+    marker = tmp_path / "attempts"
+    code = ("import sys, pathlib\nm = pathlib.Path(%r)\nn = len(m.read_text()) if m.exists() "
+            "else 0\nm.write_text('x' * (n + 1))\nprint('attempt', n + 1, flush=True)\n"
+            "if n < 2: sys.exit(9)\n" % str(marker)) + PLAYER.format(
+                tests=str(TESTS), true=str(tmp_path / "true.yaml")).replace("; ", "\n")
+    path, out = configs(program(tmp_path, code), max_iterations=0), tmp_path / "run"
+    assert main(["run", str(path), "--out", str(out)]) == 1
+    assert main(["run", str(path), "--out", str(out), "--resume"]) == 1
+    assert main(["run", str(path), "--out", str(out), "--resume"]) == 0
+    robot = out / "robot"
+    assert (robot / "trial_0000.attempt_1.log").read_text() == "attempt 1\n"
+    assert (robot / "trial_0000.attempt_2.log").read_text() == "attempt 2\n"
+    assert (robot / "trial_0000.log").read_text().startswith("attempt 3")
