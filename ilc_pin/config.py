@@ -8,6 +8,7 @@ with the same kind of message.
 
 from __future__ import annotations
 
+import math
 import re
 import types
 import typing
@@ -37,6 +38,9 @@ def check_name(name: str) -> str:
 
 MAX_SAMPLES = 10_000_000
 """At most this many samples N = T / dt per trial."""
+#: Longest sample period [s]: no arm is controlled at less than 1 Hz, and a longer dt
+#: overflows the friction's sub-step count (dt times its fastest rate).
+MAX_DT = 1.0
 
 
 def _rectangular(value: Any) -> Any:
@@ -248,7 +252,13 @@ class TimeCfg(Strict):
 
     @model_validator(mode="after")
     def _multiple(self) -> "TimeCfg":
+        if not self.dt <= MAX_DT:
+            raise ValueError(f"dt = {self.dt:g} s is longer than {MAX_DT:g} s; a sample "
+                             "period is the control loop's (1 ms to 10 ms on an arm)")
         n = self.T / self.dt
+        if not n >= 1:
+            raise ValueError(f"T = {self.T:g} s is shorter than dt = {self.dt:g} s; a trial "
+                             "has at least one sample: choose T = k * dt with k >= 1")
         if not n <= MAX_SAMPLES:
             raise ValueError(f"T / dt = {n:.3g} samples per trial; at most {MAX_SAMPLES:.0e} "
                              "(raise dt or shorten T)")
@@ -490,6 +500,8 @@ def _non_negative(value: Any) -> float | list[float]:
     if not values or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
                              for x in values):
         raise ValueError("expected a number or a list of numbers")
+    if not all(math.isfinite(x) for x in values):
+        raise ValueError("must be finite numbers (not nan or inf)")
     if min(values) < 0:
         raise ValueError("must be >= 0 (a standard deviation)")
     return [float(x) for x in values] if isinstance(value, list) else float(value)

@@ -324,12 +324,24 @@ def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray,
     return phases
 
 
+#: Most RK4 sub-steps per sample `substeps: auto` takes: beyond it a trial costs minutes
+#: per sample and the friction is not a robot's (dt lambda_max > 1000).
+MAX_SUBSTEPS = 1000
+
+
 def plant_substeps(cfg: Config, robot: Robot, q0: np.ndarray | None) -> tuple[int, str]:
     """(RK4 steps per sample, a note for the user, "" when 1) for `robot` as a plant."""
     sub = cfg.plant.substeps
     if sub != "auto":
         return int(sub), ""
     n, stiff = gains.substeps(robot, robot.neutral() if q0 is None else q0, cfg.time.dt)
+    if n > MAX_SUBSTEPS:
+        raise ConfigError(
+            f"'plant.substeps': the joint friction of '{robot.name}' is so stiff at dt = "
+            f"{cfg.time.dt:g} s (dt lambda_max = {stiff:.3g}) that the plant would take {n:.3g} "
+            f"RK4 sub-steps per sample (at most {MAX_SUBSTEPS}); lower the damping "
+            "(robot.damping or the URDF's <dynamics damping>), shorten dt, or set "
+            "plant.substeps yourself")
     note = "" if n == 1 else (
         f"the URDF joint friction of '{robot.name}' is stiff at dt = {cfg.time.dt:g} s "
         f"(dt lambda_max = {stiff:.3g} > 1): the plant takes {n} RK4 sub-steps per sample")

@@ -117,7 +117,7 @@ def package_dirs_for(urdf: Path) -> list[Path]:
 
 
 #: Bump when `check_urdf` changes what it accepts: stamps of older checks then stop counting.
-URDF_CHECK_VERSION = 3
+URDF_CHECK_VERSION = 4  # 4: bounds on every number (urdf_check.MAX_*)
 
 
 @lru_cache(maxsize=1)
@@ -202,14 +202,27 @@ def link_inertias(path: Path) -> dict[str, tuple[float, pin.Inertia]]:
     return out
 
 
-def _add_inertia(model: pin.Model, frame_name: str, inertia: pin.Inertia, factor: float) -> None:
-    """Add `factor * inertia` (given in frame `frame_name`) to the joint that carries it."""
+def _add_inertia(model: pin.Model, frame_name: str, inertia: pin.Inertia, factor: float,
+                 field: str | None = None) -> None:
+    """Add `factor * inertia` (given in frame `frame_name`) to the joint that carries it;
+    field: the config field to name in an error."""
     frame = model.frames[model.getFrameId(frame_name)]
     in_joint = frame.placement.act(inertia)
+    from .urdf_check import MAX_INERTIA, MAX_MASS
+
     params = model.inertias[frame.parentJoint].toDynamicParameters()
-    params = params + factor * in_joint.toDynamicParameters()
+    with np.errstate(all="ignore"):  # an overflow is refused below, not warned about
+        params = params + factor * in_joint.toDynamicParameters()
     if params[0] <= 0.0:
-        raise RobotError(f"inertia change on '{frame_name}' leaves a non-positive mass")
+        raise RobotError(f"inertia change on '{frame_name}' leaves a non-positive mass", field)
+    # the bounds of the URDF check (urdf_check.MAX_*): a scale or payload of 1e308 would
+    # overflow M(q) later; the joint's inertia (parameters 4-9, about its origin) likewise
+    if not (np.isfinite(params).all() and params[0] <= MAX_MASS
+            and (np.abs(params[4:]) <= MAX_INERTIA).all()):
+        raise RobotError(f"inertia change on '{frame_name}' gives the body a mass of "
+                         f"{params[0]:.3g} kg (at most {MAX_MASS:g}) or inertia entries "
+                         f"beyond {MAX_INERTIA:g} kg m^2; no robot link has that: fix the "
+                         "scale, mass or payload", field)
     model.inertias[frame.parentJoint] = pin.Inertia.FromDynamicParameters(params)
 
 
@@ -562,6 +575,8 @@ def _locked(model: pin.Model, source: str, locked: Sequence[str] | None,
 def _apply_changes(robot: Robot, overrides: Sequence[InertiaOverride],
                    payloads: Sequence[Payload], damping: Mapping[str, float]) -> None:
     """Apply inertial overrides, payloads and damping changes while the model is built."""
+    from .urdf_check import MAX_FRICTION, MAX_LENGTH
+
     model = robot.model
     if overrides:
         try:
@@ -575,15 +590,24 @@ def _apply_changes(robot: Robot, overrides: Sequence[InertiaOverride],
                                  f"inertia[{i}].link")
             mass, inertia = inertias[o.link]
             scale = o.scale if o.scale is not None else (o.mass or 0.0) / mass
-            _add_inertia(model, o.link, inertia, scale - 1.0)
+            _add_inertia(model, o.link, inertia, scale - 1.0,
+                         f"inertia[{i}].{'scale' if o.scale is not None else 'mass'}")
     for i, p in enumerate(payloads):
+        if not all(abs(x) <= MAX_LENGTH for x in p.offset):
+            raise RobotError(f"payload offset {tuple(p.offset)} is beyond {MAX_LENGTH:g} m of "
+                             "its frame; give the offset in metres", f"payloads[{i}].offset")
         if not model.existFrame(p.frame):
             raise RobotError(f"payload frame '{p.frame}' not in robot '{robot.name}'; "
                              f"frames: {', '.join(robot.frame_names)}", f"payloads[{i}].frame")
         _add_inertia(model, p.frame, pin.Inertia(p.mass, np.asarray(p.offset, float),
-                                                 np.eye(3) * 1e-9), 1.0)
+                                                 np.eye(3) * 1e-9), 1.0, f"payloads[{i}].mass")
     for joint, value in damping.items():
         if not model.existJointName(joint):
             raise RobotError(f"damping: joint '{joint}' not in '{robot.name}'; joints: "
                              f"{', '.join(robot.joint_names)}", f"damping.{joint}")
+        if not 0.0 <= value <= MAX_FRICTION:  # finite: it sets how stiff the plant is
+            raise RobotError(f"damping of joint '{joint}' is {value:g} N m s/rad; it must be "
+                             f"between 0 and {MAX_FRICTION:g} (the bound of the URDF check, "
+                             "far above any real joint's viscous friction)",
+                             f"damping.{joint}")
         model.damping[model.joints[model.getJointId(joint)].idx_v] = value

@@ -13,6 +13,9 @@ error naming the link or joint and how to fix it:
 - joints: a known type; finite origins; a finite, non-zero axis (a non-unit axis is
   accepted and normalised, as Pinocchio does); lower <= upper; non-negative velocity,
   effort, damping and friction;
+- every number within a bound no robot reaches (`MAX_LENGTH`, `MAX_MASS`, ...: lengths,
+  angles, limits, velocities, efforts, friction, masses, inertias), so that a finite but
+  absurd value (1e308) cannot overflow later;
 - inertials: finite, non-negative mass; symmetric positive semidefinite inertia whose
   principal moments satisfy the triangle inequality (I1 + I2 >= I3); a link that moves
   (the child of a non-fixed joint, with the links fixed to it) has a positive mass, and
@@ -41,6 +44,27 @@ if TYPE_CHECKING:  # the parser loads only when a URDF is checked (start-up time
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
 MAX_PROBLEMS = 5
+
+# Bounds on every number a model uses. Beyond them nothing physical is meant, and they keep
+# the arithmetic finite with room to spare: M(q) (masses times squared lengths), its
+# inverse, the friction's RK4 sub-steps, limit ranges (upper - lower). Each is far above the
+# largest value among the 74 robots of the registry (in brackets).
+#: Joint and inertial origins [m] [1 m]: 1 km is beyond any robot.
+MAX_LENGTH = 1e3
+#: Origin roll, pitch, yaw [rad] [4.7]: an angle of 1000 rad is a typo, not a pose.
+MAX_ANGLE = 1e3
+#: Position limits [rad or m] [1e16, written for "no limit"].
+MAX_POSITION = 1e20
+#: Velocity limits [rad/s or m/s] [1e4].
+MAX_VELOCITY = 1e6
+#: Effort limits [N m or N] [5e4]: no actuator gives a GN m.
+MAX_EFFORT = 1e9
+#: Viscous damping [N m s/rad] and Coulomb friction [N m] [2e4 and 12].
+MAX_FRICTION = 1e6
+#: Masses [kg] [116]: a link of 1000 t is no robot.
+MAX_MASS = 1e6
+#: Inertia tensor entries [kg m^2] [9.2].
+MAX_INERTIA = 1e6
 
 
 class _Problems(list[str]):
@@ -159,7 +183,9 @@ def _check_tree(root: ET.Element, problems: _Problems) -> dict[str, str]:
 # ---- joints -------------------------------------------------------------------------
 
 def _numbers(el: ET.Element | None, attr: str, default: str, n: int, what: str,
-             problems: _Problems) -> np.ndarray | None:
+             problems: _Problems, bound: float, unit: str) -> np.ndarray | None:
+    """The n numbers of attribute `attr` (default if missing), or None after adding a
+    problem: not n finite numbers, or one beyond +-bound."""
     text = default if el is None else el.get(attr, default)
     try:
         values = np.array([float(x) for x in text.split()], float)
@@ -168,16 +194,23 @@ def _numbers(el: ET.Element | None, attr: str, default: str, n: int, what: str,
     if values.shape != (n,) or not np.isfinite(values).all():
         problems.add(f"{what} {attr}={text[:60]!r} must be {n} finite number{'s' * (n > 1)}")
         return None
+    if (np.abs(values) > bound).any():
+        problems.add(f"{what} {attr}={text[:60]!r} is beyond {bound:g} {unit}, more than any "
+                     "robot has: fix the value (a unit or exponent typo?)")
+        return None
     return values
+
+
+def _origin(origin: ET.Element | None, what: str, problems: _Problems) -> None:
+    _numbers(origin, "xyz", "0 0 0", 3, what, problems, MAX_LENGTH, "m")
+    _numbers(origin, "rpy", "0 0 0", 3, what, problems, MAX_ANGLE, "rad")
 
 
 def _check_joints(root: ET.Element, problems: _Problems) -> None:
     for j in root.findall("joint"):
         name, kind = j.get("name"), j.get("type")
         what = f"joint '{name}'"
-        origin = j.find("origin")
-        _numbers(origin, "xyz", "0 0 0", 3, f"{what} <origin>", problems)
-        _numbers(origin, "rpy", "0 0 0", 3, f"{what} <origin>", problems)
+        _origin(j.find("origin"), f"{what} <origin>", problems)
         if kind == "fixed":
             continue
         axis_el = j.find("axis")
@@ -185,15 +218,19 @@ def _check_joints(root: ET.Element, problems: _Problems) -> None:
             problems.add(f"{what} has an <axis> without xyz, which urdfdom reads as a zero "
                          "axis; write e.g. <axis xyz=\"0 0 1\"/> (no <axis> means x)")
             continue
-        axis = _numbers(axis_el, "xyz", "1 0 0", 3, f"{what} <axis>", problems)
+        axis = _numbers(axis_el, "xyz", "1 0 0", 3, f"{what} <axis>", problems, MAX_LENGTH,
+                        "(a direction)")
         if axis is not None and float(np.linalg.norm(axis)) < 1e-9:
             problems.add(f"{what} has a zero axis; give the direction it turns or slides "
                          "about, e.g. <axis xyz=\"0 0 1\"/>")
         limit = j.find("limit")
         if limit is not None:
             values = {}
-            for attr in ("lower", "upper", "velocity", "effort"):
-                v = _numbers(limit, attr, "0", 1, f"{what} <limit>", problems)
+            for attr, bound, unit in (("lower", MAX_POSITION, "rad or m"),
+                                      ("upper", MAX_POSITION, "rad or m"),
+                                      ("velocity", MAX_VELOCITY, "rad/s or m/s"),
+                                      ("effort", MAX_EFFORT, "N m or N")):
+                v = _numbers(limit, attr, "0", 1, f"{what} <limit>", problems, bound, unit)
                 values[attr] = None if v is None else float(v[0])
             lo, hi = values["lower"], values["upper"]
             if kind in ("revolute", "prismatic") and lo is not None and hi is not None \
@@ -205,8 +242,9 @@ def _check_joints(root: ET.Element, problems: _Problems) -> None:
                     problems.add(f"{what}: <limit {attr}> is {v:g}; it must be >= 0")
         dynamics = j.find("dynamics")
         if dynamics is not None:
-            for attr in ("damping", "friction"):
-                v = _numbers(dynamics, attr, "0", 1, f"{what} <dynamics>", problems)
+            for attr, unit in (("damping", "N m s/rad"), ("friction", "N m")):
+                v = _numbers(dynamics, attr, "0", 1, f"{what} <dynamics>", problems,
+                             MAX_FRICTION, unit)
                 if v is not None and v[0] < 0:
                     problems.add(f"{what}: <dynamics {attr}> is {v[0]:g}; friction "
                                  "coefficients must be >= 0")
@@ -228,13 +266,15 @@ def _check_inertials(root: ET.Element, moving: dict[str, str], problems: _Proble
         inertial = link.find("inertial")
         mass = 0.0
         if inertial is not None:
-            origin = inertial.find("origin")
-            _numbers(origin, "xyz", "0 0 0", 3, f"{what} <inertial><origin>", problems)
-            _numbers(origin, "rpy", "0 0 0", 3, f"{what} <inertial><origin>", problems)
-            m = _numbers(inertial.find("mass"), "value", "0", 1, f"{what} <mass>", problems)
+            _origin(inertial.find("origin"), f"{what} <inertial><origin>", problems)
+            m = _numbers(inertial.find("mass"), "value", "0", 1, f"{what} <mass>", problems,
+                         math.inf, "kg")
             mass = 0.0 if m is None else float(m[0])
             if mass < 0:
                 problems.add(f"{what} has a negative mass {mass:g}; a mass is > 0 (kg)")
+            elif mass > MAX_MASS:
+                problems.add(f"{what} has a mass of {mass:g} kg, beyond {MAX_MASS:g} kg (more "
+                             "than any robot link): fix the value (kg, not g?)")
             if name in moving:
                 _check_inertia(inertial.find("inertia"), what, name in child and mass > 0,
                                problems)
@@ -258,6 +298,11 @@ def _check_inertia(el: ET.Element | None, what: str, moving_link: bool,
             values[key] = math.nan
     if not all(math.isfinite(v) for v in values.values()):
         problems.add(f"{what} <inertia> has a value that is not a finite number")
+        return
+    big = [k for k, v in values.items() if abs(v) > MAX_INERTIA]
+    if big:
+        problems.add(f"{what} <inertia> {', '.join(big)} beyond {MAX_INERTIA:g} kg m^2 (more "
+                     "than any robot link): fix the value")
         return
     v = values
     inertia = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],

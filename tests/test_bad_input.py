@@ -77,3 +77,20 @@ def test_a_norm_optimal_weight_of_1e308_ends_the_run_as_an_outcome_keeping_trial
     assert f"{summary['stop_reason']} after" in printed
     assert len(list((out / "trials").iterdir())) == summary["iterations"] + 1
     assert load_config(out / "config.yaml").learning.updates[0].law == "norm_optimal"
+
+
+@pytest.mark.parametrize("setting, says", [
+    ("time.dt=1e308", "dt = 1e+308 s is longer than 1 s"),  # was an OverflowError
+    ("robot.damping={joint1: 1e308}", "'robot.damping.joint1'"),  # was a LinAlgError
+    ("robot.damping={joint1: 1e6}", "RK4 sub-steps per sample"),  # within bounds, too stiff
+])
+def test_absurd_time_steps_and_damping_are_one_paragraph_config_errors(
+        tmp_path, capsys, setting, says) -> None:
+    from conftest import PAPER
+
+    out = tmp_path / "run"
+    assert main(["run", str(PAPER / "ex1b_law2b.yaml"), "--out", str(out),
+                 "--set", setting]) == 2
+    err = capsys.readouterr().err
+    assert says in err and "Traceback" not in err and len(err.strip().splitlines()) <= 3
+    assert not (out / "trials").exists()

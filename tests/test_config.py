@@ -65,6 +65,21 @@ def test_T_must_be_a_multiple_of_dt() -> None:
     assert "not a multiple of dt" in error_of(data)
 
 
+@pytest.mark.parametrize("time, says", [
+    ({"dt": 1e308, "T": 0.5}, "dt = 1e+308 s is longer than 1 s"),  # overflowed the sub-steps
+    ({"dt": 1.5, "T": 3.0}, "dt = 1.5 s is longer than 1 s"),
+    ({"dt": 1.0, "T": 1.0}, None),  # the bound itself is allowed
+    ({"dt": 0.5, "T": 0.25}, "T = 0.25 s is shorter than dt = 0.5 s"),
+    ({"dt": 1e-300, "T": 0.5}, "samples per trial"),
+])
+def test_an_absurd_sample_time_is_a_config_error(time, says) -> None:
+    data = paper_config("ex1b_law2b", time=time)
+    if says is None:
+        assert parse_config(data).time.N == round(time["T"] / time["dt"])
+    else:
+        assert says in error_of(data)
+
+
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
 def test_non_finite_numbers_are_rejected_with_their_path(bad) -> None:
     data = paper_config("ex1b_law2b")

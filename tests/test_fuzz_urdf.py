@@ -59,17 +59,30 @@ def mutated_urdfs(draw: st.DrawFn) -> str:
 
 def assert_physical(robot) -> None:
     """What a model that loaded must satisfy: finite, positive-definite M(q) at a few q,
-    finite n(q, v), non-negative damping, ordered limits."""
+    finite n(q, v) and forward dynamics, finite non-negative damping, ordered limits whose
+    ranges do not overflow, finite non-negative velocity and effort limits, and a finite
+    number of RK4 sub-steps for its friction (what the plant takes)."""
+    from ilc_pin import gains
+
     rng = np.random.default_rng(0)
-    assert (robot.damping >= 0).all()
+    assert np.isfinite(robot.damping).all() and (robot.damping >= 0).all()
     limits = robot.limits
     assert (limits.q_min <= limits.q_max).all()
+    finite = np.isfinite(limits.q_min) & np.isfinite(limits.q_max)
+    with np.errstate(over="ignore"):
+        assert np.isfinite((limits.q_max - limits.q_min)[finite]).all()
+    for a in (limits.v_max, limits.tau_max):
+        assert np.isfinite(a).all() and (a >= 0).all()
     for _ in range(3):
         q = robot.neutral() + rng.uniform(-1, 1, robot.nq) * (robot.nq == robot.nv)
         v = rng.uniform(-1, 1, robot.nv)
         M = robot.M(q)
         assert np.isfinite(M).all() and np.linalg.eigvalsh(M).min() > 0
+        assert np.linalg.cond(M) < 1e16  # M(q) can be inverted in double precision
         assert np.isfinite(robot.n(q, v)).all()
+        assert np.isfinite(robot.forward_dynamics(q, v, np.ones(robot.nv))).all()
+    n, stiff = gains.substeps(robot, robot.neutral(), 0.001)
+    assert np.isfinite(stiff) and n >= 1
 
 
 @pytest.mark.slow
@@ -98,4 +111,45 @@ def test_a_cut_or_garbled_urdf_raises_robot_error(tmp_path: Path, capfd, text: s
         load_robot(path)
     except IlcError:
         pass
+    assert capfd.readouterr().err == ""
+
+
+#: Every number of the planar URDF a model uses: (element path, attribute).
+NUMBERS = [("joint/origin", "xyz"), ("joint/origin", "rpy"), ("joint/limit", "lower"),
+           ("joint/limit", "upper"), ("joint/limit", "velocity"), ("joint/limit", "effort"),
+           ("joint/dynamics", "damping"), ("joint/dynamics", "friction"),
+           ("link/inertial/origin", "xyz"), ("link/inertial/origin", "rpy"),
+           ("link/inertial/mass", "value")] + [
+           ("link/inertial/inertia", k) for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")]
+#: Finite values that are absurd for a robot, with a few plausible ones between.
+ABSURD = st.sampled_from(["1e308", "-1e308", "1.7976931348623157e308", "1e200", "1e30",
+                          "-1e30", "1e21", "1e12", "1e9", "1e6", "1e3", "1e-300", "-1e-300",
+                          "5e-324", "0", "1", "-1", "3.0", "0.5"])
+
+
+@st.composite
+def urdfs_with_absurd_numbers(draw: st.DrawFn) -> str:
+    root = ET.fromstring(SOURCE)
+    for _ in range(draw(st.integers(1, 3))):
+        where, attr = draw(st.sampled_from(NUMBERS))
+        el = draw(st.sampled_from(root.findall(where)))
+        n = 3 if attr in ("xyz", "rpy") else 1
+        values = [draw(ABSURD) if draw(st.booleans()) or n == 1 else "0" for _ in range(n)]
+        el.set(attr, " ".join(values))
+    return ET.tostring(root, encoding="unicode")
+
+
+@pytest.mark.slow
+@FUZZ
+@given(text=urdfs_with_absurd_numbers())
+def test_absurd_numbers_anywhere_in_a_urdf_give_a_physical_model_or_robot_error(
+        tmp_path: Path, capfd, text: str) -> None:
+    path = tmp_path / "arm.urdf"
+    path.write_text(text)
+    try:
+        robot = load_robot(path)
+    except IlcError as exc:
+        assert str(exc).strip()
+    else:
+        assert_physical(robot)
     assert capfd.readouterr().err == ""

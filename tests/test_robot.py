@@ -171,3 +171,31 @@ def test_a_urdf_rewritten_in_place_is_checked_and_built_again(tmp_path) -> None:
     path.write_text(text.replace('<mass value="2"/>', '<mass value="-1"/>', 1))
     with pytest.raises(RobotError):
         load_robot(path)
+
+
+# ---- config changes of the model stay within the URDF check's bounds ----------------------
+
+@pytest.mark.parametrize("value, ok", [(1e308, False), (1.01e6, False), (-1.0, False),
+                                       (1e6, True), (0.0, True)])
+def test_a_damping_change_is_bounded_like_the_urdf_s(value, ok) -> None:
+    if ok:
+        robot = load_robot("planar_2link", damping={"joint1": value})
+        assert robot.damping[0] == value
+        return
+    with pytest.raises(RobotError) as info:  # 1e308 gave LinAlgError in the plant's set-up
+        load_robot("planar_2link", damping={"joint1": value})
+    assert "damping of joint 'joint1'" in str(info.value)
+    assert info.value.field == "damping.joint1"
+
+
+@pytest.mark.parametrize("change, field", [
+    ({"payloads": [Payload("link2", 1e308)]}, "payloads[0].mass"),
+    ({"payloads": [Payload("link2", 1.0, (1e308, 0.0, 0.0))]}, "payloads[0].offset"),
+    ({"inertia_overrides": [InertiaOverride("link1", scale=1e308)]}, "inertia[0].scale"),
+    ({"inertia_overrides": [InertiaOverride("link1", mass=2e6)]}, "inertia[0].mass"),
+])
+def test_an_absurd_payload_or_inertia_change_names_its_field(change, field) -> None:
+    with pytest.raises(RobotError) as info:
+        load_robot("planar_2link", **change)
+    assert info.value.field == field
+    assert "beyond" in str(info.value) or "at most" in str(info.value)

@@ -138,3 +138,51 @@ def test_the_shipped_and_registry_robots_pass(name) -> None:
 def test_an_axis_element_without_xyz_is_named(tmp_path) -> None:
     msg = error_of(tmp_path, second('<axis xyz="0 0 1"/>', "<axis/>"))
     assert "joint 'joint2' has an <axis> without xyz" in msg
+
+
+# ---- bounds on every number (urdf_check.MAX_*), limit by limit ------------------------------
+
+def first(old: str, new: str) -> str:
+    """PLANAR with the first occurrence of `old` (link1 / joint1) replaced."""
+    assert old in PLANAR
+    return PLANAR.replace(old, new, 1)
+
+
+JOINT2_ORIGIN = '<origin xyz="1 0 0" rpy="0 0 0"/>'
+LINK1_INERTIAL_ORIGIN = '<origin xyz="0.5 0 0" rpy="0 0 0"/>'
+
+
+@pytest.mark.parametrize("edit, bound, says", [
+    (lambda v: first(JOINT2_ORIGIN, f'<origin xyz="{v} 0 0" rpy="0 0 0"/>'), 1e3,
+     "joint 'joint2' <origin> xyz="),
+    (lambda v: first(JOINT2_ORIGIN, f'<origin xyz="1 0 0" rpy="0 0 {v}"/>'), 1e3,
+     "joint 'joint2' <origin> rpy="),
+    (lambda v: second('lower="-6.283185307179586"', f'lower="-{v}"'), 1e20,
+     "joint 'joint2' <limit> lower="),
+    (lambda v: second('upper="6.283185307179586"', f'upper="{v}"'), 1e20,
+     "joint 'joint2' <limit> upper="),
+    (lambda v: second('velocity="100"', f'velocity="{v}"'), 1e6,
+     "joint 'joint2' <limit> velocity="),
+    (lambda v: second('effort="1000"', f'effort="{v}"'), 1e9,
+     "joint 'joint2' <limit> effort="),
+    (lambda v: second('damping="1.0"', f'damping="{v}"'), 1e6,
+     "joint 'joint2' <dynamics> damping="),
+    (lambda v: second('friction="0"', f'friction="{v}"'), 1e6,
+     "joint 'joint2' <dynamics> friction="),
+    (lambda v: second('<mass value="2"/>', f'<mass value="{v}"/>'), 1e6,
+     "link 'link2' has a mass of"),
+    (lambda v: second('iyy="0.16666666666666666" iyz="0" izz="0.16666666666666666"',
+                      f'iyy="{v}" iyz="0" izz="{v}"'), 1e6,
+     "link 'link2' <inertia> iyy, izz beyond"),
+    (lambda v: second('ixy="0"', f'ixy="{-v}"'), 1e6,
+     "link 'link2' <inertia> ixy beyond"),
+    (lambda v: first(LINK1_INERTIAL_ORIGIN, f'<origin xyz="0.5 {v} 0" rpy="0 0 0"/>'), 1e3,
+     "link 'link1' <inertial><origin> xyz="),
+])
+def test_a_number_beyond_its_bound_is_named_and_the_bound_itself_passes(
+        tmp_path, edit, bound, says) -> None:
+    msg = error_of(tmp_path, edit(1e308))  # finite, then overflows in M(q) or the limits
+    assert says in msg and "beyond" in msg
+    assert says in error_of(tmp_path, edit(1.01 * bound))
+    if "ixy" not in says:  # (an ixy of 1e6 breaks positive definiteness, a separate rule)
+        check_urdf_file(write(tmp_path, edit(bound)))
