@@ -43,6 +43,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -302,12 +303,11 @@ class _Tail:
     thread (memory bounded whatever it writes)."""
 
     def __init__(self, proc: subprocess.Popen) -> None:
-        import threading
-
         self.chunks: collections.deque[bytes] = collections.deque()
         self.text = b""
         self.kept = self.total = 0
         self.stream = proc.stdout
+        self.lock = threading.Lock()  # the reader may still append while data() copies
         self.thread = threading.Thread(target=self._read, daemon=True,
                                        name="ilc_pin-robot-output")
         self.thread.start()
@@ -315,19 +315,21 @@ class _Tail:
     def _read(self) -> None:
         assert self.stream is not None
         while chunk := self.stream.read1(1 << 16):
-            self.chunks.append(chunk)
-            self.kept += len(chunk)
-            self.total += len(chunk)
-            while self.kept - len(self.chunks[0]) >= LOG_TAIL:
-                self.kept -= len(self.chunks.popleft())
+            with self.lock:
+                self.chunks.append(chunk)
+                self.kept += len(chunk)
+                self.total += len(chunk)
+                while self.kept - len(self.chunks[0]) >= LOG_TAIL:
+                    self.kept -= len(self.chunks.popleft())
 
     def data(self) -> bytes:
         # a grandchild that escaped the process group may hold the pipe: do not wait for it
         self.thread.join(timeout=5.0)
-        data = b"".join(list(self.chunks))[-LOG_TAIL:]
-        if self.total > len(data):
-            data = (f"[ilc-pin: the first {self.total - len(data)} bytes of "
-                    f"{self.total} were cut; the last {len(data)} are kept]\n").encode() + data
+        with self.lock:
+            data, total = b"".join(self.chunks)[-LOG_TAIL:], self.total
+        if total > len(data):
+            data = (f"[ilc-pin: the first {total - len(data)} bytes of {total} were cut; "
+                    f"the last {len(data)} are kept]\n").encode() + data
         return data
 
     def save(self, output: Path, root: Path) -> None:
