@@ -1,4 +1,4 @@
-"""The per-user cache folder: compiled fast paths (`ilc_pin.fast`) and the stamps of URDF
+"""The per-user cache folder: compiled fast paths (`ilc_pin.sim.fast`) and the stamps of URDF
 files already validated (`robot.validate_urdf`). Everything in it can be deleted at any
 time; it is rebuilt on demand.
 """
@@ -21,8 +21,8 @@ def cache_root() -> Path:
 def touch(path: Path) -> bool:
     """Create an empty marker file (and its folders below the cache root, real folders
     only); False if the cache is not writable or a link is in the way (never followed)."""
-    from .errors import ResultsError
-    from .safe_fs import open_write
+    from ilc_pin.errors import ResultsError
+    from ilc_pin.safe_fs import open_write
 
     try:
         open_write(path, cache_root()).close()

@@ -31,7 +31,7 @@ import tempfile
 from pathlib import Path
 from typing import IO, Any
 
-from .errors import ResultsError
+from ilc_pin.errors import ResultsError
 
 #: Open flags of a file written in place: never through a link at its name.
 WRITE_FLAGS = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | os.O_CLOEXEC

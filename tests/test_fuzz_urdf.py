@@ -14,8 +14,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ilc_pin.errors import IlcError
-from ilc_pin.registry import ROBOTS_DIR
-from ilc_pin.robot import load_robot
+from ilc_pin.model.registry import ROBOTS_DIR
+from ilc_pin.model.robot import load_robot
 
 SOURCE = (ROBOTS_DIR / "planar_2link.urdf").read_text()
 EXAMPLES = int(os.environ.get("ILC_FUZZ_EXAMPLES", "150"))
@@ -62,7 +62,7 @@ def assert_physical(robot) -> None:
     finite n(q, v) and forward dynamics, finite non-negative damping, ordered limits whose
     ranges do not overflow, finite non-negative velocity and effort limits, and a finite
     number of RK4 sub-steps for its friction (what the plant takes)."""
-    from ilc_pin import gains
+    from ilc_pin.model import gains
 
     rng = np.random.default_rng(0)
     assert np.isfinite(robot.damping).all() and (robot.damping >= 0).all()

@@ -210,7 +210,7 @@ def test_a_summary_that_is_a_link_is_refused_on_resume(finished_run, tmp_path, o
 
 def test_a_leftover_temporary_that_is_a_link_goes_itself(finished_run, tmp_path,
                                                          outside) -> None:
-    from ilc_pin.results import remove_leftovers
+    from ilc_pin.store.results import remove_leftovers
 
     out = copy_run(finished_run, tmp_path)
     leftover = out / "trials" / ".trial_0009.npz.abcd.npz"
@@ -222,7 +222,7 @@ def test_a_leftover_temporary_that_is_a_link_goes_itself(finished_run, tmp_path,
 
 def test_leftovers_are_not_looked_for_through_a_linked_trials_folder(
         finished_run, tmp_path, outside) -> None:
-    from ilc_pin.results import remove_leftovers
+    from ilc_pin.store.results import remove_leftovers
 
     (outside / ".trial_0001.npz.x").write_bytes(PRECIOUS)
     out = copy_run(finished_run, tmp_path)
@@ -235,8 +235,8 @@ def test_leftovers_are_not_looked_for_through_a_linked_trials_folder(
 
 def test_the_background_writer_refuses_a_linked_trials_folder(finished_run, tmp_path,
                                                               outside) -> None:
-    from ilc_pin.results import read_trial, trial_path, write_trial
-    from ilc_pin.writer import Writer
+    from ilc_pin.store.results import read_trial, trial_path, write_trial
+    from ilc_pin.store.writer import Writer
 
     out = copy_run(finished_run, tmp_path)
     trial = read_trial(trial_path(out, 0))
@@ -295,7 +295,7 @@ def test_a_measured_file_inside_a_session_that_is_a_link_is_refused(tmp_path, ou
 
 def test_a_cached_linearization_reached_through_a_link_is_not_read(tmp_path,
                                                                    outside) -> None:
-    from ilc_pin.linearization_cache import FOLDER, LinearizationCache, file_name
+    from ilc_pin.store.linearization_cache import FOLDER, LinearizationCache, file_name
 
     session = tmp_path / "s"
     (session / FOLDER).mkdir(parents=True)
@@ -374,7 +374,7 @@ def test_reproduce_removes_a_linked_run_folder_itself_and_refuses_a_foreign_fold
 # ---- measured-log writers ------------------------------------------------------------------
 
 def a_log():
-    from ilc_pin.measured import MeasuredLog
+    from ilc_pin.io.measured import MeasuredLog
 
     t = np.linspace(1.0, 1.1, 11)
     return MeasuredLog(t, np.zeros((11, 2)), None, None, ("joint1", "joint2"), "test", None)
@@ -382,7 +382,7 @@ def a_log():
 
 @pytest.mark.parametrize("name", ["log.csv", "log.npz", "log.bag"])
 def test_log_writers_refuse_a_link_at_the_file(tmp_path, outside, name) -> None:
-    from ilc_pin.logwriters import write_log
+    from ilc_pin.io.logwriters import write_log
 
     (tmp_path / name).symlink_to(outside / "precious.txt")
     with pytest.raises(ResultsError, match="symbolic link"):
@@ -391,7 +391,7 @@ def test_log_writers_refuse_a_link_at_the_file(tmp_path, outside, name) -> None:
 
 
 def test_a_ros2_bag_replaces_only_a_bag_folder(tmp_path, outside) -> None:
-    from ilc_pin.logwriters import write_log
+    from ilc_pin.io.logwriters import write_log
 
     mine = tmp_path / "notes"
     mine.mkdir()
@@ -412,7 +412,7 @@ def test_a_ros2_bag_replaces_only_a_bag_folder(tmp_path, outside) -> None:
 
 def test_the_urdf_check_cache_is_never_written_through_a_link(tmp_path, outside,
                                                              monkeypatch) -> None:
-    from ilc_pin.robot import urdf_stamp, validate_urdf
+    from ilc_pin.model.robot import urdf_stamp, validate_urdf
 
     cache = tmp_path / "cache"
     monkeypatch.setenv("ILC_PIN_CACHE", str(cache))
@@ -437,7 +437,7 @@ def test_the_build_cache_stamp_is_never_written_through_a_link(tmp_path, outside
                                                                monkeypatch) -> None:
     import importlib
 
-    build = importlib.import_module("ilc_pin.fast.build")
+    build = importlib.import_module("ilc_pin.sim.fast.build")
 
     monkeypatch.setenv("ILC_PIN_CACHE", str(tmp_path / "cache"))
     (tmp_path / "cache").mkdir()
@@ -452,7 +452,7 @@ def test_the_build_cache_stamp_is_never_written_through_a_link(tmp_path, outside
 
 def test_the_compiled_notice_marker_is_never_written_through_a_link(tmp_path, outside,
                                                                     monkeypatch) -> None:
-    from ilc_pin.fast import notice
+    from ilc_pin.sim.fast import notice
 
     monkeypatch.setenv("ILC_PIN_CACHE", str(tmp_path))
     (tmp_path / notice.MARKER).symlink_to(outside / "precious.txt")

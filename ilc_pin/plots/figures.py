@@ -15,10 +15,10 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from ..results import Run
-from . import series as S
-from .style import (LIMIT, REFERENCE, TOLERANCE, new_figure, run_style, save, styled,
-                    trial_colors)
+from ilc_pin.store.results import Run
+from ilc_pin.plots import series as S
+from ilc_pin.plots.style import (LIMIT, REFERENCE, TOLERANCE, new_figure, run_style, save, styled,
+                                 trial_colors)
 
 #: Heights (in rows of axes) of the task-path figure (equal x and y scales) and of the
 #: comparison (its legend grows with the number of runs).
@@ -205,7 +205,7 @@ def plot_run(run: Run, out: Path, iterations: Sequence[int | str] | None = None,
              svg: bool = False, echo: Callable[[str], None] | None = None) -> list[Path]:
     """Write every figure of `run` into `out`; returns the files written."""
     S.select_iterations(run, iterations)  # a bad --iterations fails before any drawing
-    from ..safe_fs import folders
+    from ilc_pin.safe_fs import folders
 
     folders(run.directory, out)  # RUN/plots as a link is refused (not written through)
     written = []

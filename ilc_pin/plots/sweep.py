@@ -17,8 +17,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..sweep.report import SweepResult, convergence_by_setting
-from .style import new_figure, run_style, save, styled
+from ilc_pin.sweep.report import SweepResult, convergence_by_setting
+from ilc_pin.plots.style import new_figure, run_style, save, styled
 
 SHORT = {"converged": "", "max_iterations": "max", "diverged": "div", "singular": "sing",
          "no_improvement": "flat", "linearization_failed": "lin", "": "fail"}
@@ -27,7 +27,7 @@ SHORT = {"converged": "", "max_iterations": "max", "diverged": "div", "singular"
 def plot_sweep(result: SweepResult, out: Path, svg: bool = False,
                echo: Callable[[str], None] | None = None) -> list[Path]:
     """Write the sweep's figures into out; returns the files."""
-    from ..safe_fs import folders
+    from ilc_pin.safe_fs import folders
 
     folders(result.directory, out)  # SWEEP/plots as a link is refused (not written through)
     paths: list[Path] = []

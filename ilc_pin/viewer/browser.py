@@ -83,7 +83,7 @@ def screenshot_page(html_path: str | Path, png_path: str | Path, t: float | None
     with the scene nodes `hide` (e.g. "/Grid") hidden."""
     from playwright.sync_api import sync_playwright
 
-    from ..safe_fs import check_path, write_bytes
+    from ilc_pin.safe_fs import check_path, write_bytes
 
     png_path = check_path(Path(png_path))  # a link at png_path is refused, never followed
     with sync_playwright() as p:
