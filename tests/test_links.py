@@ -295,14 +295,38 @@ def test_a_measured_file_inside_a_session_that_is_a_link_is_refused(tmp_path, ou
 
 def test_a_cached_linearization_reached_through_a_link_is_not_read(tmp_path,
                                                                    outside) -> None:
+    from ilc_pin.learning.linearization import Linearization
     from ilc_pin.store.linearization_cache import FOLDER, LinearizationCache, file_name
 
+    key = "0" * 64
+    writer = LinearizationCache(tmp_path / "elsewhere")  # a valid cache file, outside
+    N, nx, nv = 3, 4, 2
+    writer.put(key, Linearization(np.zeros((N, nx, nx)), np.ones((N, nx, nv)),
+                                  np.zeros((N + 1, 2, nx))), None)
+    valid = outside / "valid.npz"
+    valid.write_bytes(writer.pending[file_name(key)])
     session = tmp_path / "s"
     (session / FOLDER).mkdir(parents=True)
-    key = "0" * 64
-    (session / file_name(key)).symlink_to(outside / "precious.txt")
+    (session / file_name(key)).symlink_to(valid)
+    assert LinearizationCache(session).get(key) is None  # it would read as a valid entry
+    shutil.rmtree(session / FOLDER)
+    (session / FOLDER).symlink_to(outside, target_is_directory=True)
+    shutil.copy(valid, outside / Path(file_name(key)).name)
     assert LinearizationCache(session).get(key) is None
+    assert (outside / "precious.txt").read_bytes() == PRECIOUS
+
+
+def test_a_step_never_stages_a_file_for_a_linked_cache_folder(tmp_path, outside) -> None:
+    from ilc_pin.session.session import PENDING, _Transaction
+
+    session = tmp_path / "s"
+    session.mkdir()
+    (session / "cache").symlink_to(outside, target_is_directory=True)
+    tx = _Transaction(session)
+    with pytest.raises(ResultsError, match="symbolic link"):
+        tx.write_bytes("cache/norm_optimal_0.npz", b"data")
     untouched(outside)
+    assert not os.path.lexists(session / PENDING)  # the refused step left nothing
 
 
 # ---- sweeps -----------------------------------------------------------------------------
