@@ -39,6 +39,17 @@ WRITE_FLAGS = os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW | os.O_CLOEX
 SHOWN = 240
 
 
+def _umask() -> int:
+    old = os.umask(0o022)  # the only way to read it; set back at once (at import, one thread)
+    os.umask(old)
+    return old
+
+
+#: The mode of every file ilc_pin writes: rw for all, less the process's umask, as any
+#: other tool (0644 with the usual umask 022).
+FILE_MODE = 0o666 & ~_umask()
+
+
 def shown(path: str | Path) -> str:
     """`path` as a message shows it: cut in the middle beyond SHOWN characters."""
     text = str(path)
@@ -158,7 +169,7 @@ def open_write(path: str | Path, root: str | Path | None = None, mode: str = "wb
     the checks of `check_path`, then `O_NOFOLLOW` (a link made meanwhile fails to open)."""
     path = check_path(path, root)
     try:
-        fd = os.open(path, WRITE_FLAGS, 0o644)
+        fd = os.open(path, WRITE_FLAGS, 0o666)  # the umask applies
     except OSError as exc:
         if os.path.islink(path):
             raise link_error(path, "write") from None
@@ -171,7 +182,9 @@ def temporary_beside(path: str | Path, suffix: str = "", root: str | Path | None
     """A new temporary file `.NAME.XXXX<suffix>` beside `path` (mkstemp: O_EXCL, so never a
     link), after the checks of `check_path`; returns (fd, name)."""
     path = check_path(path, root)
-    return tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    os.fchmod(fd, FILE_MODE)  # mkstemp makes it 0600; results are for sharing
+    return fd, name
 
 
 def write_bytes(path: str | Path, data: bytes, root: str | Path | None = None,
