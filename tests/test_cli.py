@@ -194,3 +194,24 @@ def test_the_parser_of_one_subcommand_answers_like_the_whole_parser(command) -> 
                                   ["--deb", "run"], ["runn", "x"], ["--", "run"]])
 def test_help_version_and_other_names_use_the_whole_parser(argv) -> None:
     assert command_in(argv) is None
+
+
+@pytest.mark.parametrize("laws,says,not_says", [
+    (["norm_optimal"], "damping does not apply to norm-optimal", "damp the pseudoinverse"),
+    (["law2"], "damp the pseudoinverse", "norm-optimal"),
+    (["norm_optimal", "law1"], "damp the pseudoinverse", "does not apply")])
+def test_the_singular_hint_names_what_applies_to_the_runs_laws(tmp_path, laws, says,
+                                                                not_says) -> None:
+    from ilc_pin.cli.run import singular_hint
+
+    updates = "".join(f"\n    - law: {law}" for law in laws)
+    (tmp_path / "config.yaml").write_text(f"learning:\n  updates:{updates}\n")
+    text = singular_hint(tmp_path)
+    assert text.startswith("  hint: the arm came near a singular posture")
+    assert says in text and not_says not in text
+
+
+def test_the_singular_hint_of_an_unreadable_folder_is_the_general_one(tmp_path) -> None:
+    from ilc_pin.cli.run import singular_hint
+
+    assert "damp the pseudoinverse" in singular_hint(tmp_path / "missing")

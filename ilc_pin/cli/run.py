@@ -36,8 +36,7 @@ HINTS = {
                       "unstable without learning); lower the gains or dt" if i == 0 else
                       "learning drove the arm unstable: lower the learning gains, add velocity "
                       "feedback, or run `ilc-pin check CONFIG`")),
-    "singular": lambda i: ("  hint: the arm reached a near-singular configuration; damp the "
-                           "plant or the pseudoinverse (operator damping), or use redundancy"),
+    "singular": lambda i: "",  # depends on the law: `singular_hint`
     "numerical_failure": lambda i: ("  hint: the learning update could not be computed "
                                     "(a singular or overflowing matrix); scale the weights "
                                     "(Q, R) or gains to moderate values"),
@@ -113,6 +112,7 @@ def _run(args: argparse.Namespace) -> int:
     hint = HINTS.get(summary["stop_reason"])
     if hint and echo is not None:
         print(PLANT_UNSTABLE if summary.get("plant_alone_unstable") else
+              singular_hint(out_dir) if summary["stop_reason"] == "singular" else
               hint(summary["iterations"]))
     if summary["stop_reason"] in EXIT_CODES:  # an external robot failed or was refused
         print(f"{summary['stop_reason']}: {summary.get('stop_detail', '')}\n"
@@ -120,6 +120,26 @@ def _run(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return EXIT_CODES[summary["stop_reason"]]
     return 0
+
+
+def singular_hint(out_dir: Path) -> str:
+    """What to change when the arm came near a singular posture, for the run's own laws
+    (read from its config.yaml): the pseudoinverse-based laws can be damped, the
+    model-based ones cannot be helped by that."""
+    from ilc_pin.store.results import read_config
+
+    try:
+        laws = {u.get("law") for u in read_config(out_dir)["learning"]["updates"]}
+    except Exception:  # a hint must never hide the final line
+        laws = set()
+    where = ("  hint: the arm came near a singular posture (its manipulability fell below "
+             "output.singular_threshold times the start's); ")
+    if laws and laws <= {"norm_optimal"}:
+        return where + ("move or shrink the reference away from it (a template's "
+                        "reference.fraction), start elsewhere (initial_state.q0) or track "
+                        "fewer task axes; damping does not apply to norm-optimal ILC")
+    return where + ("damp the pseudoinverse (the operator's damping), move or shrink the "
+                    "reference, or use redundancy (gradient projection)")
 
 
 def _on_sigterm() -> signal.Handlers | None:
