@@ -17,7 +17,7 @@ from typing import Annotated, Any, Literal, Sequence, Union
 from .schema import (AfterValidator, Field, NonNegativeFloat, PlainValidator, PositiveFloat,
                      PositiveInt, Section, ValidationError, model_validator)
 
-from .errors import ConfigError
+from .errors import ConfigError, cut
 from .registry import in_data_package, is_known_name
 from .safe_yaml import YamlError, check_plain, format_loc, read_yaml_file
 
@@ -31,7 +31,7 @@ NAME_RULE = ("a plain file name of at most 128 letters, digits, '.', '_', '+' an
 def check_name(name: str) -> str:
     """`name` if it is a safe result folder name (NAME_PATTERN), else a ValueError."""
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
-        raise ValueError(f"name {name!r} is not allowed: it must be {NAME_RULE}")
+        raise ValueError(f"name {cut(repr(name))} is not allowed: it must be {NAME_RULE}")
     return name
 
 
@@ -752,8 +752,7 @@ def _unwrap(node: Any, tag: Any) -> Any:
 
 def _cut(value: Any, limit: int = 80) -> str:
     """repr of a value, cut to about `limit` characters (a 1 MB string is not echoed)."""
-    text = repr(value)
-    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+    return cut(repr(value), limit)
 
 
 def _describe(err: dict[str, Any]) -> str:

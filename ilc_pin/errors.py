@@ -33,3 +33,21 @@ class LinearizationError(IlcError):
 
 class MeasuredDataError(IlcError):
     """A measured trial (CSV, NPZ, ROS bag) cannot be read or does not fit the trial."""
+
+
+#: The most characters of a user's value that a message echoes (`cut`).
+ECHO_LIMIT = 80
+
+
+def cut(value: object, limit: int = ECHO_LIMIT) -> str:
+    """`value` as text for a message, at most about `limit` characters: a longer text keeps
+    its start and end around an ellipsis and says its total length, so an error about a
+    40 KB value stays one short line. Control characters (NUL, newlines) are escaped."""
+    text = value if isinstance(value, str) else str(value)
+    n = len(text)
+    if not text.isprintable():
+        text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    if len(text) > limit:
+        head, tail = text[:limit * 3 // 4], text[-(limit // 4):]
+        text = f"{head}...{tail} ({n} characters)"
+    return text

@@ -18,7 +18,7 @@ from typing import Annotated, Any, Iterable, Union
 
 import yaml
 
-from .errors import ConfigError
+from .errors import ConfigError, cut
 from .schema import Section
 
 Part = Union[str, int]
@@ -36,14 +36,15 @@ def parse_value(text: str) -> Any:
     try:
         return read_yaml(text)
     except YamlError as exc:
-        raise ConfigError(f"value {text!r}: {exc}") from None
+        why = cut(" ".join(str(exc).split()), 240)
+        raise ConfigError(f"value '{cut(text)}': {why}") from None
 
 
 def parse_path(path: str) -> list[Part]:
     """`learning.updates[0].R` -> ['learning', 'updates', 0, 'R']."""
     if not _PATH.match(path):
-        raise ConfigError(f"'{path}' is not a config path; write keys separated by dots and "
-                          "list indices in brackets, e.g. learning.updates[0].R")
+        raise ConfigError(f"'{cut(path)}' is not a config path; write keys separated by dots "
+                          "and list indices in brackets, e.g. learning.updates[0].R")
     return [name if name else int(index) for name, index in _PART.findall(path)]
 
 
@@ -64,7 +65,8 @@ def parse_override(text: str) -> tuple[str, Any]:
     """`PATH=VALUE` -> (path, value)."""
     path, sep, value = text.partition("=")
     if not sep or not path.strip():
-        raise ConfigError(f"--set {text!r}: expected PATH=VALUE, e.g. feedback.Kp=[400, 400]")
+        raise ConfigError(f"--set '{cut(text)}': expected PATH=VALUE, e.g. "
+                          "feedback.Kp=[400, 400]")
     parse_path(path.strip())
     return path.strip(), parse_value(value)
 
@@ -135,19 +137,20 @@ def _child(annotation: Any, part: Part, node: Any, where: list[Part], path: str)
             return model.model_fields[part].annotation
         if models:
             tags = sorted({t for m in models for t in _TAGS if t in m.model_fields})
-            raise ConfigError(f"'{path}': set '{here}.{tags[0]}' first (it decides which "
-                              f"keys '{here}' has)")
+            raise ConfigError(f"'{cut(path)}': set '{cut(here)}.{tags[0]}' first (it decides "
+                              f"which keys '{cut(here)}' has)")
         for m in members:
             if typing.get_origin(m) is dict:
                 return typing.get_args(m)[1]
-        raise ConfigError(f"'{path}': '{here}' is a single value; it has no key '{part}'")
+        raise ConfigError(f"'{cut(path)}': '{cut(here)}' is a single value; it has no key "
+                          f"'{cut(part)}'")
     for m in members:
         origin = typing.get_origin(m)
         if origin in (list, tuple) or m is Any:
             args = typing.get_args(m)
             _check_index(node, part, here, path)
             return args[0] if args else Any
-    raise ConfigError(f"'{path}': '{here}' is not a list; it has no index [{part}]")
+    raise ConfigError(f"'{cut(path)}': '{cut(here)}' is not a list; it has no index [{part}]")
 
 
 def _check_index(node: Any, index: int, here: str, path: str) -> None:
@@ -155,7 +158,8 @@ def _check_index(node: Any, index: int, here: str, path: str) -> None:
     if index >= size:
         has = ("no entries" if not size else "1 entry (index 0)" if size == 1
            else f"{size} entries (indices 0 to {size - 1})")
-        raise ConfigError(f"'{path}': index [{index}] is out of range: '{here}' has {has}")
+        raise ConfigError(f"'{cut(path)}': index [{index}] is out of range: '{cut(here)}' "
+                          f"has {has}")
 
 
 def _descend(node: Any, part: Part, where: list[Part], nxt: Part, path: str) -> Any:
@@ -166,17 +170,17 @@ def _descend(node: Any, part: Part, where: list[Part], nxt: Part, path: str) -> 
             _check_index(None, nxt, format_path(where), path)
         child = node[part] = {}
     if isinstance(nxt, int) and not isinstance(child, list):
-        raise ConfigError(f"'{path}': '{format_path(where)}' is not a list; it has no "
+        raise ConfigError(f"'{cut(path)}': '{cut(format_path(where))}' is not a list; it has no "
                           f"index [{nxt}]")
     if isinstance(nxt, str) and not isinstance(child, dict):
-        raise ConfigError(f"'{path}': '{format_path(where)}' is {child!r}, not a mapping; "
-                          f"it has no key '{nxt}'")
+        raise ConfigError(f"'{cut(path)}': '{cut(format_path(where))}' is "
+                          f"{cut(repr(child))}, not a mapping; it has no key '{nxt}'")
     return child
 
 
 def _unknown(path: str, part: str, here: str, keys: list[str]) -> ConfigError:
     close = difflib.get_close_matches(part, keys, n=1)
     hint = f" (did you mean '{close[0]}'?)" if close else ""
-    where = f"in '{here}'" if here != "(top level)" else "at the top level"
-    return ConfigError(f"'{path}': unknown key '{part}' {where}{hint}; the keys there are: "
-                       f"{', '.join(keys)}")
+    where = f"in '{cut(here)}'" if here != "(top level)" else "at the top level"
+    return ConfigError(f"'{cut(path)}': unknown key '{cut(part)}' {where}{hint}; the keys "
+                       f"there are: {', '.join(keys)}")

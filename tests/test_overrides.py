@@ -107,3 +107,14 @@ def test_a_bad_override_exits_2_with_one_paragraph() -> None:
                             timeout=60)
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert "unknown key 'Kvv' in 'feedback'" in result.stderr
+
+
+@pytest.mark.parametrize("override", ["a" * 5000 + "=1", "feedback." + "b" * 5000 + "=2",
+                                      "feedback.Kp=" + "[" * 3000, "=" + "x" * 5000,
+                                      "feedback" + "." * 5000 + "=1"])
+def test_a_long_override_is_echoed_cut_to_a_short_message(override) -> None:
+    with pytest.raises(ConfigError) as info:
+        load_config(NOILC, [override])
+    message = str(info.value)
+    assert len(message) < 800, message
+    assert "characters)" in message
