@@ -32,7 +32,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 from .config import MeasurementCfg
-from .errors import MeasuredDataError
+from .errors import MeasuredDataError, cut
 from .measured import MeasuredLog
 from .signals import Butterworth, CubicSpline, correlate_valid, savgol_derivative
 
@@ -44,6 +44,10 @@ ANTIALIAS_ORDER = 4
 #: A gap between two log samples longer than this many median periods, inside the trial
 #: window, is an error: interpolating across it would invent the motion.
 MAX_GAP_PERIODS = 10
+#: A log whose median sample spacing is more than this many steps of the trial's grid is
+#: refused: the resampling would invent more than this many grid samples between two
+#: measured ones (a 5 Hz log for a 1 kHz trial; 100 Hz is the slowest for 1 kHz).
+MAX_SPACING_STEPS = 10
 
 
 @dataclass(frozen=True)
@@ -98,6 +102,19 @@ def align(log_: MeasuredLog, t: np.ndarray, q_ref: np.ndarray, cfg: MeasurementC
         if a is not None and np.shape(a) != (len(t), nv):
             raise MeasuredDataError(f"{name} has shape {np.shape(a)}, expected ({len(t)}, {nv})")
     dT, t = float(t[1] - t[0]), t - t[0]
+    _check_rate(log_, dT)
+    try:
+        return _align(log_, t, dT, q_ref, cfg, command_t0, q_pred)
+    except (ValueError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError) as exc:
+        raise MeasuredDataError(
+            f"{_src(log_)}: the log cannot be resampled onto the trial's grid "
+            f"({cut(' '.join(str(exc).split()), 160)}); check its values and time stamps "
+            "(docs/measured-data.md).") from None
+
+
+def _align(log_: MeasuredLog, t: np.ndarray, dT: float, q_ref: np.ndarray,
+           cfg: MeasurementCfg, command_t0: float | None, q_pred: np.ndarray | None
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, Alignment]:
     origin = float(log_.t[0])  # computed in time since the first sample: Unix-time stamps
     local = dataclasses.replace(log_, t=log_.t - origin)  # keep their sub-microsecond detail
     uniform = _Uniform(local, cfg, dT)
@@ -112,6 +129,12 @@ def align(log_: MeasuredLog, t: np.ndarray, q_ref: np.ndarray, cfg: MeasurementC
     q = uniform.q(tau)
     v = uniform.v(tau)
     u = None if uniform.u is None else uniform.u(tau[:-1])
+    for name, a in (("q", q), ("v", v), ("u", u)):
+        if a is not None and not np.isfinite(a).all():
+            raise MeasuredDataError(
+                f"{_src(log_)}: the log's {name} resampled onto the trial's grid is "
+                "not finite (its values are too large or too irregular to interpolate); "
+                "check the logger's units and the samples.")
     residual = float(np.sqrt(np.mean((q - q_ref) ** 2)))
     return q, v, u, Alignment(origin + s, delay, method, log_.rate_hz, uniform.velocity,
                               identified, bool(cfg.compensate_delay and identified),
@@ -150,7 +173,7 @@ def _start(log_: MeasuredLog, cfg: MeasurementCfg, command_t0: float | None
         return float(command_t0), "command_stamps"
     if cfg.start == "command_stamps":
         raise MeasuredDataError(
-            f"{log_.source}: measurement.start is 'command_stamps' but the log does not say when "
+            f"{_src(log_)}: measurement.start is 'command_stamps' but the log does not say when "
             "the command started (no command_t0); add it to the log (CSV: a first line "
             "'# command_t0: <log time [s]>', NPZ: an array command_t0), or set measurement.start "
             "to 'auto' (found from the motion) or to the start's log time [s]")
@@ -173,7 +196,7 @@ def _check_cover(log_: MeasuredLog, start: float, T: float, hint: str) -> None:
     parts = ([f"{early:.4g} s before its first sample"] if early > tol else []) + (
         [f"{late:.4g} s after its last sample"] if late > tol else [])
     raise MeasuredDataError(
-        f"{log_.source}: the log is shorter than the trial: it covers log time {_time(t0)} to "
+        f"{_src(log_)}: the log is shorter than the trial: it covers log time {_time(t0)} to "
         f"{_time(t1)} s ({t1 - t0:.4g} s), but the trial window is {_time(start)} to "
         f"{_time(start + T)} s "
         f"(T = {T:.4g} s){hint}; {' and '.join(parts)} missing. Record the whole trial, from "
@@ -185,6 +208,23 @@ def _time(x: float) -> str:
     return f"{x:.6f}".rstrip("0").rstrip(".")
 
 
+def _src(log_: MeasuredLog) -> str:
+    return cut(log_.source, 160)
+
+
+def _check_rate(log_: MeasuredLog, dT: float) -> None:
+    """MeasuredDataError if the log's median spacing exceeds MAX_SPACING_STEPS grid steps."""
+    spacing = 1.0 / log_.rate_hz
+    if spacing > MAX_SPACING_STEPS * dT * (1 + 1e-6):
+        raise MeasuredDataError(
+            f"{_src(log_)}: the log has {log_.rate_hz:.4g} samples per second (median "
+            f"spacing {spacing * 1e3:.4g} ms), too slow for the trial's grid of "
+            f"{1.0 / dT:.4g} Hz: a log may be at most {MAX_SPACING_STEPS} grid steps "
+            f"({MAX_SPACING_STEPS * dT * 1e3:.4g} ms) between samples, else the resampling "
+            f"invents the motion in between. Log at {1.0 / (MAX_SPACING_STEPS * dT):.4g} Hz "
+            "or faster (ideally at the controller's rate).")
+
+
 def _check_gaps(log_: MeasuredLog, t0: float, t1: float, origin: float) -> None:
     """MeasuredDataError if samples are missing for more than MAX_GAP_PERIODS inside [t0, t1]
     (log_.t, t0, t1 counted from `origin`, the log time of the first sample)."""
@@ -194,7 +234,7 @@ def _check_gaps(log_: MeasuredLog, t0: float, t1: float, origin: float) -> None:
     if inside.any():
         k = int(np.argmax(gaps * inside))
         raise MeasuredDataError(
-            f"{log_.source}: the log has no samples for {gaps[k]:.4g} s (about "
+            f"{_src(log_)}: the log has no samples for {gaps[k]:.4g} s (about "
             f"{gaps[k] / period - 1:.0f} samples at {log_.rate_hz:.4g} Hz) between log times "
             f"{_time(origin + log_.t[k])} and {_time(origin + log_.t[k + 1])} s, inside the "
             "trial; interpolating would invent the motion there. Record the trial again, or "
@@ -217,13 +257,13 @@ class _Uniform:
         if cfg.lowpass_hz is not None:
             if cfg.lowpass_hz >= 0.5 * rate:
                 raise MeasuredDataError(
-                    f"{log_.source}: measurement.lowpass_hz = {cfg.lowpass_hz} Hz is not below "
+                    f"{_src(log_)}: measurement.lowpass_hz = {cfg.lowpass_hz} Hz is not below "
                     f"the log's Nyquist frequency {0.5 * rate:.4g} Hz; choose a lower cut-off")
             cutoffs.append((cfg.lowpass_hz, cfg.lowpass_order))
         self.filters = [Butterworth(order, fc, rate) for fc, order in cutoffs]
         self.min_samples = max([3 * (2 * f.sections + 1) + 1 for f in self.filters] + [4])
         if len(self.t) < self.min_samples:
-            raise MeasuredDataError(f"{log_.source}: only {len(log_.t)} samples; the log needs "
+            raise MeasuredDataError(f"{_src(log_)}: only {len(log_.t)} samples; the log needs "
                                     f"at least {self.min_samples} to be resampled")
         qg = self._filtered(log_.t, log_.q)
         self.q = CubicSpline(self.t, qg)
@@ -240,14 +280,14 @@ class _Uniform:
     def _velocity(self, log_: MeasuredLog, cfg: MeasurementCfg, qg: np.ndarray
                   ) -> tuple[CubicSpline, str]:
         if cfg.velocity == "measured" and log_.v is None:
-            raise MeasuredDataError(f"{log_.source}: measurement.velocity is 'measured' but the "
+            raise MeasuredDataError(f"{_src(log_)}: measurement.velocity is 'measured' but the "
                                     "log has no velocities; set it to 'estimate' or 'auto'")
         if log_.v is not None and cfg.velocity != "estimate":
             return CubicSpline(self.t, self._filtered(log_.t, log_.v)), "measured"
         d = cfg.differentiator
         n = max(int(round(d.window / self.h)) // 2 * 2 + 1, d.order + 1 + d.order % 2)
         if n > len(qg):
-            raise MeasuredDataError(f"{log_.source}: the differentiator window ({n} samples) is "
+            raise MeasuredDataError(f"{_src(log_)}: the differentiator window ({n} samples) is "
                                     f"longer than the log ({len(qg)} samples); shorten "
                                     "measurement.differentiator.window")
         vg = savgol_derivative(qg, n, d.order, self.h)

@@ -16,7 +16,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .errors import MeasuredDataError
+from .errors import MeasuredDataError, cut
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 Storage = Literal["ros1", "sqlite3", "mcap"]
@@ -24,7 +24,7 @@ Storage = Literal["ros1", "sqlite3", "mcap"]
 
 def _rosbags() -> Any:
     try:
-        import rosbags.highlevel  # noqa: F401
+        import rosbags.highlevel
         import rosbags.rosbag1
         import rosbags.rosbag2
         import rosbags.typesys
@@ -42,27 +42,54 @@ COMMAND_TOPIC = "/ilc_pin/command_start"
 HEADER = "std_msgs/msg/Header"
 
 
-def read_bag(path: Path, names: Sequence[str], topic: str) -> tuple[
-        np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, float | None]:
+def read_bag(path: Path, names: Sequence[str], topic: str, limit: int | None = None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None,
+                        float | None]:
     """(t, q, v, u, command_t0) of the JointState messages on `topic`, columns in the order of
     `names`.
 
     t: header stamps [s] (receive times if every stamp is zero), sorted; v from `velocity`
     and u from `effort` when every used message has them for every joint, else None;
-    command_t0 [s]: the stamp of the first message on COMMAND_TOPIC, if the bag has one.
+    command_t0 [s]: the stamp of the messages on COMMAND_TOPIC, if the bag has them (two
+    different stamps are an error). limit: the size budget [bytes] of the messages read
+    (unpacked); MeasuredDataError once they exceed it.
     """
     rb = _rosbags()
-    errors = (rb.highlevel.AnyReaderError, rb.rosbag1.ReaderError, rb.rosbag2.ReaderError,
-              rb.typesys.TypesysError, FileNotFoundError)
+    where = cut(path, 160)
     starts: list[int] = []
     try:
-        rows = list(_messages(rb, path, topic, starts))
-    except errors as exc:
-        raise MeasuredDataError(f"{path}: not a readable ROS bag: {_text(exc)}. "
-                                "Give a ROS 1 .bag file, a ROS 2 bag folder (with metadata.yaml) "
-                                "or an .mcap file.") from None
-    t0 = min(starts) * 1e-9 if starts else None
-    return (*_assemble(path, topic, rows, tuple(names)), t0)
+        rows = list(_budgeted(_messages(rb, path, topic, starts), where, limit))
+    except MeasuredDataError:
+        raise
+    except Exception as exc:  # noqa: BLE001 (a damaged bag fails anywhere in its readers:
+        # rosbags' own errors, zstd/bz2/lz4 chunks, struct, KeyError, UnicodeDecodeError)
+        raise MeasuredDataError(f"{where}: not a readable ROS bag: {cut(_text(exc), 240)} "
+                                f"({type(exc).__name__}). Give a ROS 1 .bag file, a ROS 2 bag "
+                                "folder (with metadata.yaml) or an .mcap file; record the "
+                                "trial again if the file was damaged.") from None
+    if len(set(starts)) > 1:
+        raise MeasuredDataError(
+            f"{where}: the bag has {len(set(starts))} different command start stamps on "
+            f"{COMMAND_TOPIC} (first {min(starts) * 1e-9:.6f} s, last {max(starts) * 1e-9:.6f} "
+            "s); one trial has one start: publish it once, or record one trial per bag")
+    t0 = starts[0] * 1e-9 if starts else None
+    return (*_assemble(where, topic, rows, tuple(names)), t0)
+
+
+def _budgeted(rows: Iterator[tuple[int, int, Any, int]], where: str, limit: int | None
+              ) -> Iterator[tuple[int, int, Any]]:
+    """The rows, while the message bytes read stay within `limit`."""
+    total = 0
+    for stamp, header, msg, size in rows:
+        total += size
+        if limit is not None and total > limit:
+            from .measured import BUDGET_FLAG
+
+            raise MeasuredDataError(
+                f"{where}: the bag's messages unpack to more than the size budget of "
+                f"{limit / 1e6:g} MB for a measured trial; record only the trial, or raise "
+                f"the budget with {BUDGET_FLAG}.")
+        yield stamp, header, msg
 
 
 def _text(exc: BaseException) -> str:
@@ -73,21 +100,23 @@ def _bag_root(path: Path) -> Path | None:
     """The ROS 2 bag folder for a folder or a .db3/.mcap file inside one; None: a bare file."""
     if path.is_dir():
         if not (path / "metadata.yaml").is_file():
-            raise MeasuredDataError(f"{path}: a folder is read as a ROS 2 bag, but it has no "
-                                    "metadata.yaml; give the bag's folder or one of its files")
+            raise MeasuredDataError(f"{cut(path, 160)}: a folder is read as a ROS 2 bag, but it "
+                                    "has no metadata.yaml; give the bag's folder or one of its "
+                                    "files")
         return path
     if path.suffix.lower() in (".db3", ".mcap") and (path.parent / "metadata.yaml").is_file():
         return path.parent
     if path.suffix.lower() == ".db3":
-        raise MeasuredDataError(f"{path}: a .db3 file is read with the metadata.yaml of its ROS 2 "
-                                "bag folder, which is not next to it; give the whole bag folder")
+        raise MeasuredDataError(f"{cut(path, 160)}: a .db3 file is read with the metadata.yaml "
+                                "of its ROS 2 bag folder, which is not next to it; give the "
+                                "whole bag folder")
     return None
 
 
 def _messages(rb: Any, path: Path, topic: str, starts: list[int]
-              ) -> Iterator[tuple[int, int, Any]]:
-    """(receive time [ns], header stamp [ns], message) of every JointState on topic; the
-    stamps [ns] on COMMAND_TOPIC go to `starts`."""
+              ) -> Iterator[tuple[int, int, Any, int]]:
+    """(receive time [ns], header stamp [ns], message, its size [bytes]) of every JointState
+    on topic; the stamps [ns] on COMMAND_TOPIC go to `starts`."""
     root = path if path.suffix.lower() == ".bag" else _bag_root(path)
     if root is None:  # a bare MCAP file: its storage reader, types from the default store
         yield from _bare_mcap(path, topic, starts)
@@ -98,10 +127,11 @@ def _messages(rb: Any, path: Path, topic: str, starts: list[int]
     with AnyReader([root], default_typestore=get_typestore(Stores.LATEST)) as reader:
         conns = _pick(path, topic, reader.connections)
         for conn, stamp, raw in reader.messages(connections=conns):
-            yield from _row(conn, stamp, reader.deserialize(raw, conn.msgtype), starts)
+            yield from _row(conn, stamp, reader.deserialize(raw, conn.msgtype), starts, len(raw))
 
 
-def _bare_mcap(path: Path, topic: str, starts: list[int]) -> Iterator[tuple[int, int, Any]]:
+def _bare_mcap(path: Path, topic: str, starts: list[int]
+               ) -> Iterator[tuple[int, int, Any, int]]:
     from rosbags.rosbag2.storage_mcap import McapReader
     from rosbags.typesys import Stores, get_typestore
 
@@ -111,16 +141,18 @@ def _bare_mcap(path: Path, topic: str, starts: list[int]) -> Iterator[tuple[int,
     try:
         conns = _pick(path, topic, reader.connections)
         for conn, stamp, raw in reader.messages(conns):
-            yield from _row(conn, stamp, store.deserialize_cdr(raw, conn.msgtype), starts)
+            yield from _row(conn, stamp, store.deserialize_cdr(raw, conn.msgtype), starts,
+                            len(raw))
     finally:
         reader.close()
 
 
-def _row(conn: Any, stamp: int, msg: Any, starts: list[int]) -> Iterator[tuple[int, int, Any]]:
+def _row(conn: Any, stamp: int, msg: Any, starts: list[int], size: int
+         ) -> Iterator[tuple[int, int, Any, int]]:
     if conn.topic == COMMAND_TOPIC:
         starts.append(_ns(msg.stamp))
     else:
-        yield stamp, _ns(msg.header.stamp), msg
+        yield stamp, _ns(msg.header.stamp), msg, size
 
 
 def _pick(path: Path, topic: str, connections: list[Any]) -> list[Any]:
@@ -129,12 +161,14 @@ def _pick(path: Path, topic: str, connections: list[Any]) -> list[Any]:
     if not conns:
         topics = {c.topic: c.msgtype for c in connections}
         have = ", ".join(f"{t} ({m})" for t, m in sorted(topics.items())) or "none"
-        raise MeasuredDataError(f"{path}: the bag has no topic '{topic}'; its topics are: {have}. "
-                                "Set measurement.topic in the config to the JointState topic.")
+        raise MeasuredDataError(f"{cut(path, 160)}: the bag has no topic '{cut(topic)}'; its "
+                                f"topics are: {cut(have, 240)}. Set measurement.topic in the "
+                                "config to the JointState topic.")
     wrong = sorted({c.msgtype for c in conns if c.msgtype != JOINT_STATE})
     if wrong:
-        raise MeasuredDataError(f"{path}: topic '{topic}' carries {wrong[0]}, not {JOINT_STATE}; "
-                                "set measurement.topic to a JointState topic")
+        raise MeasuredDataError(f"{cut(path, 160)}: topic '{cut(topic)}' carries "
+                                f"{cut(wrong[0])}, not {JOINT_STATE}; set measurement.topic to a "
+                                "JointState topic")
     return conns + [c for c in connections if c.topic == COMMAND_TOPIC and c.msgtype == HEADER]
 
 
@@ -142,10 +176,10 @@ def _ns(stamp: Any) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def _assemble(path: Path, topic: str, rows: list[tuple[int, int, Any]], names: tuple[str, ...]
+def _assemble(path: str, topic: str, rows: list[tuple[int, int, Any]], names: tuple[str, ...]
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
     if not rows:
-        raise MeasuredDataError(f"{path}: topic '{topic}' has no messages")
+        raise MeasuredDataError(f"{cut(path, 160)}: topic '{cut(topic)}' has no messages")
     seen: set[str] = set()
     cols: dict[tuple[str, ...], list[int] | None] = {}
     kept = []
@@ -159,9 +193,9 @@ def _assemble(path: Path, topic: str, rows: list[tuple[int, int, Any]], names: t
     if not kept:
         missing = [n for n in names if n not in seen]
         raise MeasuredDataError(
-            f"{path}: the model's joint '{missing[0]}' is in no message on '{topic}' (missing: "
-            f"{', '.join(missing)}); the bag has joints {sorted(seen)}. Joint names must be "
-            f"those of the URDF: {', '.join(names)}.")
+            f"{cut(path, 160)}: the model's joint '{missing[0]}' is in no message on "
+            f"'{cut(topic)}' (missing: {', '.join(missing)}); the bag has joints "
+            f"{cut(sorted(seen), 240)}. Joint names must be those of the URDF: {', '.join(names)}.")
     use_stamps = any(r[1] for r, _ in kept)
     t = np.array([(r[1] if use_stamps else r[0]) for r, _ in kept], dtype=np.int64)
     order = np.argsort(t, kind="stable")
@@ -174,8 +208,8 @@ def _assemble(path: Path, topic: str, rows: list[tuple[int, int, Any]], names: t
 
     q = field("position")
     if q is None:
-        raise MeasuredDataError(f"{path}: some JointState messages on '{topic}' have no position "
-                                "for every joint they name")
+        raise MeasuredDataError(f"{cut(path, 160)}: some JointState messages on '{cut(topic)}' "
+                                "have no position for every joint they name")
     return t[order] * 1e-9, q, field("velocity"), field("effort")
 
 
