@@ -9,14 +9,22 @@ logged as a robot would log it (500 Hz, 0.1 ms jitter, 0.3 s lead-in, a 2-sample
 cross-correlation without them (both in samples of the 1 kHz grid), and the position error
 of the aligned trial (max over samples and joints, rad).
 
-    python benchmarks/measured_io.py [--repeats 5] [--seeds 10]
+A long log (`--long-rows`, default 2e6 rows of t, q_joint1, q_joint2 at 1 kHz, ~90 MB: a
+33-minute log) is read in a fresh process twice: at the default size budget (refused before
+parsing; the time to the refusal) and with the budget raised to fit it (time and peak RSS of
+the whole process, imports included: VmHWM, Linux; the arrays are 2e6 x 3 x 8 B = 48 MB).
+
+    python benchmarks/measured_io.py [--repeats 5] [--seeds 10] [--long-rows 2000000]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -44,11 +52,49 @@ def timed(f, repeats: int) -> float:
     return statistics.median(times)
 
 
+READ_ONE = """
+import sys, time
+t0 = time.perf_counter()
+from ilc_pin.errors import MeasuredDataError
+from ilc_pin.measured import read_measured
+try:
+    m = read_measured(sys.argv[1], ("joint1", "joint2"), max_mb=float(sys.argv[2]))
+    what = f"read {m.q.shape[0]} samples"
+except MeasuredDataError as exc:
+    what = f"refused: {str(exc)[:70]}..."
+peak = next(line for line in open("/proc/self/status") if line.startswith("VmHWM"))
+print(f"{time.perf_counter() - t0:.2f} s, peak RSS {int(peak.split()[1]) / 1024:.0f} MB: {what}")
+"""
+
+
+def long_log(rows: int) -> None:
+    """Write a long CSV log and read it in fresh processes (at the default budget, raised)."""
+    from ilc_pin.measured import MAX_LOG_MB
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "long.csv"
+        t = np.arange(rows) * 1e-3
+        with path.open("w") as f:
+            f.write("t,q_joint1,q_joint2\n")
+            np.savetxt(f, np.column_stack([t, np.sin(t) + 1e-9, np.cos(t) + 1e-9]),
+                       fmt="%.15g", delimiter=",")
+        mb = path.stat().st_size / 1e6
+        print(f"long log: {rows} rows, {mb:.1f} MB")
+        env = dict(os.environ, PYTHONPATH=str(ROOT))
+        for budget in (MAX_LOG_MB, 2 * mb):
+            out = subprocess.run([sys.executable, "-c", READ_ONE, str(path), str(budget)],
+                                 capture_output=True, text=True, env=env, check=True).stdout
+            print(f"  budget {budget:g} MB: {out.strip()}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--long-rows", type=int, default=2_000_000)
     args = parser.parse_args()
+    if args.long_rows:
+        long_log(args.long_rows)
     data = yaml.safe_load(CONFIG.read_text())
     data["initial_state"] = {"velocity": "at_rest"}
     cfg = parse_config(data, CONFIG.parent)

@@ -94,6 +94,9 @@ def read_measured(path: str | Path, joint_names: Sequence[str],
     path = Path(path)
     names = tuple(joint_names)
     where = cut(path, 160)
+    if not 0 < max_mb < 1e9:
+        raise MeasuredDataError(f"{BUDGET_FLAG} must be a positive size in MB (below 1e9), "
+                                f"got {cut(max_mb)}")
     limit = int(max_mb * 1e6)
     kind = _kind(path, where)
     if kind not in FORMATS and kind != "folder":

@@ -387,14 +387,15 @@ class Session:
 
     # ---- the steps -----------------------------------------------------------------------
     def step(self, measured: str | Path | Any | None = None, *, seed: str | Path | None = None,
-             clip: bool = False, force_next: bool = False, rate_hz: float | None = None
-             ) -> StepResult:
+             clip: bool = False, force_next: bool = False, rate_hz: float | None = None,
+             max_log_mb: float | None = None) -> StepResult:
         """Without `measured`: write the first command (zero, learning.initial_u_ff, or the
         best feedforward of the finished run `seed`); on a started session, report the
         pending command (with force_next after the stop rule fired: write the next one).
         With `measured` (a file or a `MeasuredLog`): record it as the trial of the pending
         command, learn, and write the next command unless the stop rule says stop
-        (force_next writes one anyway). Refused by the safety gate: nothing is written."""
+        (force_next writes one anyway). Refused by the safety gate: nothing is written.
+        max_log_mb: the measured log's size budget [MB] (None: measured.MAX_LOG_MB)."""
         self.dir.mkdir(parents=True, exist_ok=True)
         with folder_lock(self.dir, "step"):
             recover(self.dir)
@@ -402,7 +403,7 @@ class Session:
                 return self._start(seed, clip, force_next, rate_hz)
             if seed is not None:
                 raise SessionError("--seed starts a session; give it without --measured")
-            return self._record(measured, clip, force_next, rate_hz)
+            return self._record(measured, clip, force_next, rate_hz, max_log_mb)
 
     def _start(self, seed: str | Path | None, clip: bool, force_next: bool,
                rate_hz: float | None) -> StepResult:
@@ -450,17 +451,19 @@ class Session:
         res.command = self.dir / "command.npz"
         return res
 
-    def _read_log(self, measured: str | Path | Any) -> tuple[Any, str | None, str]:
-        from .measured import file_digest, read_measured
+    def _read_log(self, measured: str | Path | Any, max_log_mb: float | None
+                  ) -> tuple[Any, str | None, str]:
+        from .measured import MAX_LOG_MB, file_digest, read_measured
 
         if isinstance(measured, (str, Path)):
             path = Path(measured)
-            log_ = read_measured(path, self.names, self.config.measurement.topic)
+            log_ = read_measured(path, self.names, self.config.measurement.topic,
+                                 MAX_LOG_MB if max_log_mb is None else max_log_mb)
             return log_, file_digest(path), path.name
         return measured, None, str(getattr(measured, "source", "log"))
 
     def _record(self, measured: str | Path | Any, clip: bool, force_next: bool,
-                rate_hz: float | None) -> StepResult:
+                rate_hz: float | None, max_log_mb: float | None = None) -> StepResult:
         from .errors import MeasuredDataError
 
         state = self._state()
@@ -474,7 +477,7 @@ class Session:
                                f"({state.get('stop_reason')}) and wrote no command, so there "
                                "is no trial to record; `ilc-pin step CONFIG --session DIR "
                                "--force-next` writes one")
-        log_, digest, name = self._read_log(measured)
+        log_, digest, name = self._read_log(measured, max_log_mb)
         for entry in state["trials"]:
             if digest is not None and entry["measured"].get("sha256") == digest:
                 raise MeasuredDataError(

@@ -33,6 +33,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="write a clipped command instead of refusing one that breaks a limit")
     p.add_argument("--force-next", action="store_true",
                    help="write a next command even though the stop rule says stop")
+    p.add_argument("--max-log-mb", type=float, metavar="MB", default=None,
+                   help="size budget of the measured log (default 64 MB; a larger log is "
+                        "refused before it is read)")
     p.set_defaults(func=cmd_step)
 
 
@@ -41,7 +44,8 @@ def cmd_step(args: argparse.Namespace) -> int:
 
     session = Session(Path(args.config), Path(args.session))
     result = session.step(args.measured and Path(args.measured), seed=args.seed,
-                          clip=args.clip, force_next=args.force_next, rate_hz=args.rate)
+                          clip=args.clip, force_next=args.force_next, rate_hz=args.rate,
+                          max_log_mb=args.max_log_mb)
     for line in result.lines():
         print(line)
     return REFUSED if result.refused else 0
