@@ -467,7 +467,7 @@ def file_digest(path: str | Path) -> str:
     for p in files:
         if path.is_dir():
             h.update(str(p.relative_to(path)).encode() + b"\0")
-        with p.open("rb") as f:
+        with open_regular(p, cut(p, 160)) as f:
             for block in iter(lambda: f.read(1 << 20), b""):
                 h.update(block)
     return h.hexdigest()

@@ -38,10 +38,11 @@ import io
 import json
 import logging
 import os
+import re
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 import pinocchio as pin
@@ -54,19 +55,29 @@ from .errors import IlcError, LinearizationError, ResultsError
 from .experiment import Experiment, build_experiment
 from .linearization_cache import LinearizationCache
 from .lock import folder_lock
+from .safe_yaml import dump_yaml
 from .safety import SafetyGate, Verdict, start_error
+from .session_state import (
+    FORMAT,
+    LEGACY_FORMATS,
+    SESSION_FILE,
+    SessionError,
+    check_commands,
+    check_config_file,
+    check_state,
+    read_regular,
+    read_state,
+    sha256_bytes,
+)
 from .source import MeasuredTrials
 from .trial import Trial
 
+__all__ = ["FORMAT", "SESSION_FILE", "Session", "SessionError", "StepResult", "load_session",
+           "recover"]
+
 log = logging.getLogger(__name__)
 
-SESSION_FILE = "session.json"
 PENDING = ".pending"
-FORMAT = "ilc_pin session 1"
-
-
-class SessionError(IlcError):
-    """A session folder cannot be used as asked (another config, not started, stopped)."""
 
 
 @dataclass
@@ -163,7 +174,8 @@ def _alignment_text(a: dict[str, Any]) -> str:
 
 class _Transaction:
     """Files staged under DIR/.pending/<relative path>; `commit` writes the manifest (the
-    commit point) and moves them into place; `recover` finishes or discards one."""
+    commit point) and moves them into place; `recover` finishes or discards one. Used as a
+    context manager: an error (an Exception) before the commit discards the staged files."""
 
     def __init__(self, directory: Path) -> None:
         self.dir = directory
@@ -172,6 +184,17 @@ class _Transaction:
             shutil.rmtree(self.stage)
         self.stage.mkdir(parents=True)
         self.ops: list[list[str]] = []
+        self.committed = False
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, *_: object) -> None:
+        # an error discards the staged files; an interruption (Ctrl-C) leaves them for
+        # `recover`, as a kill would
+        if kind is not None and issubclass(kind, Exception) and not self.committed and \
+                not (self.stage / "manifest.json").exists():
+            shutil.rmtree(self.stage, ignore_errors=True)
 
     def path(self, rel: str) -> Path:
         """Where to stage the file that will be DIR/rel (its folder exists)."""
@@ -192,23 +215,54 @@ class _Transaction:
         self.write_bytes(rel, buf.getvalue())
 
     def copy(self, rel: str, source: Path) -> None:
+        """Stage a copy of a measured file (opened only as a regular file) or bag folder."""
+        from .measured import open_regular
+
         dst = self.path(rel)
         if source.is_dir():
             shutil.copytree(source, dst)
-        else:
-            shutil.copyfile(source, dst)
+            return
+        with open_regular(source, str(source)) as f, open(dst, "xb") as out:
+            shutil.copyfileobj(f, out)
+            out.flush()
+            os.fsync(out.fileno())
 
     def delete(self, rel: str) -> None:
         self.ops.append(["delete", rel])
 
     def commit(self) -> None:
         results.write_json(self.stage / "manifest.json", {"ops": self.ops})
+        self.committed = True
         _apply(self.dir)
+
+
+#: The files and folders a step may move into place or delete (relative to the session).
+_STEP_FILES = re.compile(r"(config\.yaml|summary\.json|session\.json|command(_[\w.]+hz)?"
+                         r"\.(npz|csv)|commands/command_\d{4}\.(npz|csv)|trials/trial_\d{4}\.npz"
+                         r"|measured/trial_\d{4}(\.\w+)?|cache/[\w.-]+\.npz)")
+
+
+def _manifest_ops(directory: Path) -> list[tuple[str, str]]:
+    """The operations of a committed step, checked: each a move or delete of a file a step
+    writes, inside the session (a damaged or edited manifest is refused, not obeyed)."""
+    path = directory / PENDING / "manifest.json"
+    fix = (f"the unfinished step in {directory / PENDING} cannot be completed; move that "
+           "folder away (the session is then as before that step) and record the trial "
+           "again")
+    try:
+        ops = json.loads(read_regular(path, fix, 1 << 20).decode())["ops"]
+    except (ValueError, UnicodeDecodeError, KeyError, TypeError):
+        raise SessionError(f"{path} is damaged: {fix}") from None
+    if not isinstance(ops, list) or not all(
+            isinstance(op, list) and len(op) == 2 and op[0] in ("move", "delete")
+            and isinstance(op[1], str) and _STEP_FILES.fullmatch(op[1]) for op in ops):
+        raise SessionError(f"{path} lists operations a step does not make: {fix}")
+    return [(op, rel) for op, rel in ops]
 
 
 def _apply(directory: Path) -> None:
     stage = directory / PENDING
-    ops = json.loads((stage / "manifest.json").read_text())["ops"]
+    ops = _manifest_ops(directory)
     for op, rel in ops:
         src, dst = stage / rel, directory / rel
         if op == "delete":
@@ -263,17 +317,22 @@ class Session:
     # ---- state on disk -----------------------------------------------------------------
     def _state(self) -> dict[str, Any] | None:
         path = self.dir / SESSION_FILE
-        if not path.is_file():
+        if not os.path.lexists(path):
             if (self.dir / "config.yaml").is_file():
                 raise SessionError(f"{self.dir} is a result folder of `ilc-pin run`, not a "
                                    "session; give a new folder to --session (a finished run "
                                    "can seed one with --seed)")
             return None
+        state = check_state(self.dir, read_state(self.dir), self.config.channel.type)
+        text = check_config_file(self.dir, state).decode()
         try:
-            state = json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
-            raise SessionError(f"cannot read {path}: {exc}") from exc
-        stored = yaml.safe_load((self.dir / "config.yaml").read_text())
+            stored = yaml.safe_load(text)
+        except (yaml.YAMLError, RecursionError):
+            stored = None
+        if not isinstance(stored, dict):
+            raise SessionError(f"{self.dir / 'config.yaml'} is not a config (a YAML mapping): "
+                               "restore the session's config.yaml, or start a new session in "
+                               "another folder")
         if stored != self.resolved:
             diff = sorted(k for k in set(stored) | set(self.resolved)
                           if stored.get(k) != self.resolved.get(k))
@@ -281,10 +340,14 @@ class Session:
                 f"{self.dir} is a session of another config (config.yaml differs in "
                 f"{', '.join(diff)}); continue it with the config it was started with, or "
                 "start a new session in another folder")
+        check_commands(self.dir, state, (self.config.time.N, self.nv))
         return state
 
     def _trials(self, state: dict[str, Any]) -> list[Trial]:
-        return [results.read_trial(results.trial_path(self.dir, i))
+        runner = self.experiment.runner
+        shape = results.TrialShape(self.config.time.N, t=runner.t)
+        return [results.read_trial(results.trial_path(self.dir, i), i, shape,
+                                   source="this session")
                 for i in range(len(state["trials"]))]
 
     def _u_of_command(self, i: int) -> np.ndarray:
@@ -332,13 +395,18 @@ class Session:
         return buf.getvalue().encode()
 
     def _stage_command(self, tx: _Transaction, u_ff: np.ndarray, iteration: int,
-                       rate_hz: float | None) -> list[Path]:
+                       rate_hz: float | None) -> tuple[list[Path], str]:
+        """Stage the command for trial `iteration` (its archive, CSV, the copies to play);
+        returns the extra files and the archive's sha256 (kept in session.json)."""
         arrays = self.command_arrays(u_ff, iteration)
         base = f"commands/command_{iteration:04d}"
-        tx.write_npz(base + ".npz", arrays)
-        tx.write_bytes(base + ".csv", self._csv(arrays))
-        tx.write_npz("command.npz", arrays)
-        tx.write_bytes("command.csv", self._csv(arrays))
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        data, csv = buf.getvalue(), self._csv(arrays)
+        tx.write_bytes(base + ".npz", data)
+        tx.write_bytes(base + ".csv", csv)
+        tx.write_bytes("command.npz", data)  # the same bytes: the hash names both
+        tx.write_bytes("command.csv", csv)
         extra = [self.dir / "command.csv"]
         if rate_hz is not None:
             res = self.resampled(arrays, rate_hz)
@@ -346,7 +414,7 @@ class Session:
             tx.write_npz(name + ".npz", res)
             tx.write_bytes(name + ".csv", self._csv(res))
             extra += [self.dir / (name + ".npz"), self.dir / (name + ".csv")]
-        return extra
+        return extra, sha256_bytes(data)
 
     def _summary(self, trials: list[Trial], reason: str) -> dict[str, Any]:
         if not trials:
@@ -435,19 +503,19 @@ class Session:
         res = StepResult(self.dir, verdict=verdict, iteration=0, source=source)
         if u is None:
             return res
-        state = {"format": FORMAT, "channel": self.config.channel.type, "pending": 0,
-                 "stop_reason": None, "trials": [],
-                 "commands": [{"iteration": 0, "phase": self.loop.phases[0].name,
-                               "file": "commands/command_0000.npz", "source": source,
-                               "safety": verdict.to_dict()}]}
-        tx = _Transaction(self.dir)
-        results.write_config(tx.stage, self.resolved)
-        tx.ops.append(["move", "config.yaml"])
-        res.extra_files = self._stage_command(tx, u, 0, rate_hz)
-        results.write_json(tx.path("summary.json"), self._summary([], "running"))
-        results.write_json(tx.path(SESSION_FILE), state)
-        self._stage_cache(tx)
-        tx.commit()
+        config = dump_yaml(self.resolved).encode()
+        with _Transaction(self.dir) as tx:
+            tx.write_bytes("config.yaml", config)
+            res.extra_files, sha = self._stage_command(tx, u, 0, rate_hz)
+            state = {"format": FORMAT, "channel": self.config.channel.type, "pending": 0,
+                     "stop_reason": None, "config_sha256": sha256_bytes(config), "trials": [],
+                     "commands": [{"iteration": 0, "phase": self.loop.phases[0].name,
+                                   "file": "commands/command_0000.npz", "source": source,
+                                   "safety": verdict.to_dict(), "sha256": sha}]}
+            results.write_json(tx.path("summary.json"), self._summary([], "running"))
+            results.write_json(tx.path(SESSION_FILE), state)
+            self._stage_cache(tx)
+            tx.commit()
         res.command = self.dir / "command.npz"
         return res
 
@@ -547,34 +615,50 @@ class Session:
             if u_next is None:
                 return res  # refused: nothing written
         iteration = len(trials)
-        tx = _Transaction(self.dir)
-        if recorded:
-            measured, copy, *_ = recorded
-            results.write_trial(tx.stage, last)
-            tx.ops.append(["move", f"trials/trial_{last.index:04d}.npz"])
-            if copy is not None:
-                tx.copy(copy, Path(measured))
-        commands = list(state["commands"])
-        if u_next is not None:
-            res.extra_files = self._stage_command(tx, u_next, iteration, rate_hz)
-            commands.append({"iteration": iteration, "phase": phase,
-                             "file": f"commands/command_{iteration:04d}.npz",
-                             "source": "update" + (" (forced)" if reason else ""),
-                             "safety": res.verdict.to_dict() if res.verdict else None})
-            res.command, res.iteration, res.source = (self.dir / "command.npz", iteration,
-                                                      "forced" if reason else None)
-        else:
-            for rel in ("command.npz", "command.csv"):
-                tx.delete(rel)
-        stop = None if u_next is not None else reason
-        state = dict(state, commands=commands, pending=iteration if u_next is not None else None,
-                     stop_reason=stop)
-        results.write_json(tx.path("summary.json"),
-                           self._summary(trials, stop or "running"))
-        results.write_json(tx.path(SESSION_FILE), state)
-        self._stage_cache(tx)
-        tx.commit()
+        state = self._upgraded(state)
+        with _Transaction(self.dir) as tx:
+            if recorded:
+                measured, copy, *_ = recorded
+                results.write_trial(tx.stage, last)
+                tx.ops.append(["move", f"trials/trial_{last.index:04d}.npz"])
+                if copy is not None:
+                    tx.copy(copy, Path(measured))
+            commands = list(state["commands"])
+            if u_next is not None:
+                res.extra_files, sha = self._stage_command(tx, u_next, iteration, rate_hz)
+                commands.append({"iteration": iteration, "phase": phase,
+                                 "file": f"commands/command_{iteration:04d}.npz",
+                                 "source": "update" + (" (forced)" if reason else ""),
+                                 "safety": res.verdict.to_dict() if res.verdict else None,
+                                 "sha256": sha})
+                res.command, res.iteration, res.source = (self.dir / "command.npz", iteration,
+                                                          "forced" if reason else None)
+            else:
+                for rel in ("command.npz", "command.csv"):
+                    tx.delete(rel)
+            stop = None if u_next is not None else reason
+            state = dict(state, commands=commands,
+                         pending=iteration if u_next is not None else None, stop_reason=stop)
+            results.write_json(tx.path("summary.json"),
+                               self._summary(trials, stop or "running"))
+            results.write_json(tx.path(SESSION_FILE), state)
+            self._stage_cache(tx)
+            tx.commit()
         return res
+
+    def _upgraded(self, state: dict[str, Any]) -> dict[str, Any]:
+        """A legacy (format 1) state with the hashes of its config.yaml and command files as
+        they are now (checked for structure by `_state`): the session's format 2."""
+        if state["format"] not in LEGACY_FORMATS:
+            return state
+        log.warning("%s: a session of format %r; recording the hashes of its config.yaml and "
+                    "command files as they are now (format %r)", self.dir, state["format"],
+                    FORMAT)
+        config = read_regular(self.dir / "config.yaml", "")
+        commands = [dict(c, sha256=sha256_bytes(read_regular(self.dir / c["file"], "")))
+                    for c in state["commands"]]
+        return dict(state, format=FORMAT, config_sha256=sha256_bytes(config),
+                    commands=commands)
 
     def _stage_cache(self, tx: _Transaction) -> None:
         """The frozen linearizations computed (not read) when this session was opened."""
