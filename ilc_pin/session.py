@@ -51,7 +51,7 @@ import yaml
 from . import results
 from .channel import robot_gains
 from .config import Config, load_config, parse_config
-from .errors import IlcError, LinearizationError, ResultsError
+from .errors import IlcError, LinearizationError, ResultsError, cut
 from .experiment import Experiment, build_experiment
 from .linearization_cache import LinearizationCache
 from .lock import folder_lock
@@ -346,9 +346,17 @@ class Session:
     def _trials(self, state: dict[str, Any]) -> list[Trial]:
         runner = self.experiment.runner
         shape = results.TrialShape(self.config.time.N, t=runner.t)
-        return [results.read_trial(results.trial_path(self.dir, i), i, shape,
-                                   source="this session")
-                for i in range(len(state["trials"]))]
+        trials = []
+        for i in range(len(state["trials"])):
+            path = results.trial_path(self.dir, i)
+            try:
+                trials.append(results.read_trial(path, i, shape, source="this session"))
+            except ResultsError as exc:
+                why = str(exc).split(". It is damaged")[0]
+                raise SessionError(f"{cut(why, 400)}; the session in {cut(self.dir, 160)} is "
+                                   "damaged: restore the folder from a backup, or start a "
+                                   "new session in another folder") from None
+        return trials
 
     def _u_of_command(self, i: int) -> np.ndarray:
         with np.load(self.dir / "commands" / f"command_{i:04d}.npz") as z:

@@ -91,8 +91,7 @@ def read_state(directory: Path) -> Any:
 
 def _restore(directory: Path) -> str:
     return (f"the session in {cut(directory, 160)} is damaged; restore the folder from a "
-            "backup, or start a new session in another folder (the trials recorded so far "
-            "stay readable with `ilc-pin plot`)")
+            "backup, or start a new session in another folder")
 
 
 def _fail(directory: Path, what: str) -> SessionError:
@@ -113,6 +112,8 @@ def check_state(directory: Path, state: Any, channel: str) -> dict[str, Any]:
     if not isinstance(state, dict):
         raise _fail(directory, f"it holds a JSON {type(state).__name__}, not a session "
                     "(an object with format, pending, trials and commands)")
+    if "format" not in state:
+        raise _fail(directory, "it has no 'format' (a session.json says which format it is)")
     fmt = state.get("format")
     if fmt != FORMAT and fmt not in LEGACY_FORMATS:
         raise SessionError(
@@ -192,8 +193,8 @@ def check_config_file(directory: Path, state: dict[str, Any]) -> bytes:
         raise SessionError(
             f"{cut(path, 160)} was changed after the session started (its sha256 differs from "
             "the one in session.json): the trials so far were learned with the config it "
-            "held. Restore it (the config is also in every command's session history), or "
-            "start a new session in another folder for the new config")
+            "held. Restore it (from a backup or version control), or start a new session "
+            "in another folder for the new config")
     try:
         data.decode("utf-8")
     except UnicodeDecodeError:
