@@ -206,6 +206,36 @@ def test_the_alignment_is_stored_as_plain_json(trial):
     assert set(data) >= {"start", "delay", "method", "log_rate_hz", "velocity"}
 
 
+@pytest.mark.parametrize("rate_hz, refused", [(5.0, True), (90.0, True), (100.0, False),
+                                              (500.0, False)])
+def test_a_log_more_than_ten_grid_steps_between_samples_is_refused(trial, rate_hz, refused):
+    """The rate rule: the median sample spacing may be at most MAX_SPACING_STEPS (10) steps
+    of the trial's grid (1 ms here: a 100 Hz log is the slowest accepted)."""
+    from ilc_pin.alignment import MAX_SPACING_STEPS
+
+    assert MAX_SPACING_STEPS == 10
+    log = robot_log(trial, rate_hz=rate_hz, jitter=0.0)
+    cfg = MeasurementCfg()
+    if refused:
+        with pytest.raises(MeasuredDataError, match=rf"{rate_hz:g} samples per second .* too "
+                                                    "slow for the trial's grid of 1000 Hz"):
+            align(log, trial.t, trial.r[:, :2], cfg, q_pred=trial.q)
+    else:
+        q, *_ = align(log, trial.t, trial.r[:, :2], cfg, q_pred=trial.q)
+        assert np.isfinite(q).all()
+
+
+def test_values_that_overflow_the_resampling_are_a_measured_data_error(trial):
+    """Values within the reader's bound can still overflow a spline through huge jumps
+    between samples; the spline's failure becomes the one-paragraph error."""
+    log = robot_log(trial)
+    q = log.q.copy()
+    q[::2] = 1e300  # bypasses read_measured's bound: a MeasuredLog made in Python
+    bad = dataclasses.replace(log, q=q)
+    with pytest.raises(MeasuredDataError, match="resampl"):
+        align(bad, trial.t, trial.r[:, :2], MeasurementCfg(), q_pred=trial.q)
+
+
 # ---- fuzz: any log and settings give a trial on the grid or a MeasuredDataError ------------
 
 from hypothesis import event, given, settings  # noqa: E402

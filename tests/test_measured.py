@@ -364,3 +364,140 @@ def test_any_joint_state_content_is_read_or_refused_with_a_measured_data_error(
         accepted(read_measured(path, NAMES))
     except MeasuredDataError as exc:
         assert "\n" not in str(exc)
+
+
+# ---- not a regular file, size budget, line bounds, absurd values (issue 19) -------------
+
+@pytest.mark.timeout(20)
+def test_a_fifo_is_refused_before_it_is_opened_and_nothing_hangs(tmp_path):
+    import os
+
+    fifo = tmp_path / "trial.csv"
+    os.mkfifo(fifo)  # no writer: open() would block forever
+    with pytest.raises(MeasuredDataError, match=r"is a FIFO \(named pipe\), not a regular file"):
+        read_measured(fifo, NAMES)
+
+
+@pytest.mark.timeout(20)
+@pytest.mark.parametrize("device", ["/dev/zero", "/dev/urandom", "/dev/null"])
+def test_a_link_to_a_device_is_refused_before_anything_is_read(tmp_path, device):
+    link = tmp_path / "trial.csv"
+    link.symlink_to(device)
+    with pytest.raises(MeasuredDataError, match="is a character device, not a regular file"):
+        read_measured(link, NAMES)
+
+
+def test_a_link_to_a_regular_log_is_read_like_the_log(log, tmp_path):
+    real = write_csv(tmp_path / "real.csv", log)
+    link = tmp_path / "link.csv"
+    link.symlink_to(real)
+    same(read_measured(link, NAMES), log, 1e-9, 1e-9)
+
+
+@pytest.mark.parametrize("ext", [".csv", ".npz", ".bag"])
+def test_a_log_beyond_the_size_budget_is_refused_naming_the_flag_and_read_within_it(
+        log, tmp_path, ext):
+    path = write_log(tmp_path / f"trial{ext}", log)
+    small = 0.5 * path.stat().st_size / 1e6 if ext != ".npz" else 1e-4
+    with pytest.raises(MeasuredDataError, match="size budget.*--max-log-mb"):
+        read_measured(path, NAMES, max_mb=small)
+    assert len(read_measured(path, NAMES, max_mb=10).t) == len(log.t)
+
+
+def test_an_npz_counts_its_unpacked_size_against_the_budget(tmp_path):
+    path = tmp_path / "bomb.npz"
+    t = np.zeros(2_000_000)
+    np.savez_compressed(path, t=t, q=np.zeros((len(t), 2)))  # 48 MB unpacked, ~50 kB packed
+    assert path.stat().st_size < 1e6
+    with pytest.raises(MeasuredDataError, match=r"the log is 48\.0 MB, more than the size "
+                                                r"budget of 10 MB"):
+        read_measured(path, NAMES, max_mb=10)
+
+
+def test_the_size_budget_must_be_positive(log, tmp_path):
+    path = write_csv(tmp_path / "trial.csv", log)
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(MeasuredDataError, match="--max-log-mb must be a positive size"):
+            read_measured(path, NAMES, max_mb=bad)
+
+
+def test_a_line_longer_than_the_bound_is_refused_at_once(tmp_path):
+    from ilc_pin.measured import MAX_LINE_CHARS
+
+    path = tmp_path / "one_line.csv"
+    path.write_text("t," + ",".join(f"q_j{i}" for i in range(1_000_000)))  # 8 MB, no newline
+    with pytest.raises(MeasuredDataError, match=f"line 1 is longer than {MAX_LINE_CHARS}"):
+        read_measured(path, NAMES)
+    path.write_text("t,q_joint1,q_joint2\n0,1,2\n" + "1," * 40_000 + "\n")
+    with pytest.raises(MeasuredDataError, match="line 3 is longer"):
+        read_measured(path, NAMES)
+
+
+def test_a_file_of_nul_bytes_is_a_short_error(tmp_path):
+    path = tmp_path / "zeros.csv"
+    path.write_bytes(b"\0" * 10_000)
+    with pytest.raises(MeasuredDataError) as err:
+        read_measured(path, NAMES)
+    message = str(err.value)
+    assert "NUL bytes" in message and len(message) < 400 and "\0" not in message
+
+
+@pytest.mark.parametrize("name", ["x" * 5000, "\x01" * 5000])
+def test_a_long_column_name_is_echoed_cut(tmp_path, name):
+    path = tmp_path / "trial.csv"
+    path.write_text(f"t,q_joint1,q_joint2,{name}\n0,1,2,3\n0.1,1,2,3\n")
+    with pytest.raises(MeasuredDataError) as err:
+        read_measured(path, NAMES)
+    assert "(5000 characters)" in str(err.value)
+    assert len(str(err.value)) < 600
+
+
+@pytest.mark.parametrize("column, value, message", [
+    ("q_joint1", "1e308", "beyond the largest value a log may hold"),
+    ("q_joint1", "-2e6", "beyond the largest value"),
+    ("t", "1.7e18", "nanoseconds must be divided by 1e9"),
+])
+def test_an_absurd_value_is_refused_before_it_overflows_the_resampling(tmp_path, column,
+                                                                        value, message):
+    rows = [[0.001 * k, 0.1, 0.2] for k in range(200)]
+    rows[50][["t", "q_joint1", "q_joint2"].index(column)] = value
+    if column == "t":
+        rows = [[float(value) + 1e9 * k, 0.1, 0.2] for k in range(200)]
+    path = tmp_path / "trial.csv"
+    path.write_text(csv_text("t,q_joint1,q_joint2", rows))
+    with pytest.raises(MeasuredDataError, match=message):
+        read_measured(path, NAMES)
+
+
+def test_two_different_command_starts_in_a_csv_are_an_error(log, tmp_path):
+    path = write_csv(tmp_path / "trial.csv", log)
+    path.write_text("# command_t0: 12.5\n" + path.read_text())
+    with pytest.raises(MeasuredDataError, match="'command_t0' appears twice with different"):
+        read_measured(path, NAMES)
+    same_twice = tmp_path / "same.csv"
+    same_twice.write_text(f"# command_t0: {log.command_t0!r}\n" + write_csv(
+        tmp_path / "again.csv", log).read_text())
+    assert read_measured(same_twice, NAMES).command_t0 == log.command_t0
+
+
+def test_a_damaged_zstd_chunk_of_an_mcap_bag_is_a_one_paragraph_error(log, tmp_path):
+    """A real MCAP bag with zstd chunks (rosbags' writer), one chunk's compressed bytes
+    overwritten: the reader's ZstdError becomes the bag error."""
+    folder = write_bag(tmp_path / "bag", log, "mcap", compress=True)
+    mcap = next(folder.glob("*.mcap"))
+    data = bytearray(mcap.read_bytes())
+    frame = data.find(b"\x28\xb5\x2f\xfd")  # the first zstd frame (a chunk's records)
+    assert frame > 0
+    data[frame + 8:frame + 72] = bytes(range(64))
+    mcap.write_bytes(bytes(data))
+    with pytest.raises(MeasuredDataError) as err:
+        read_measured(folder, NAMES)
+    message = str(err.value)
+    assert "not a readable ROS bag" in message and "\n" not in message
+    assert "Zstandard" in message or "Zstd" in message, message
+
+
+def test_a_bag_whose_messages_unpack_beyond_the_budget_is_refused(log, tmp_path):
+    folder = write_bag(tmp_path / "bag", log, "mcap", compress=True)
+    with pytest.raises(MeasuredDataError, match="unpack to more than the size budget"):
+        read_measured(folder, NAMES, max_mb=0.05)
