@@ -48,6 +48,9 @@ MAX_GAP_PERIODS = 10
 #: refused: the resampling would invent more than this many grid samples between two
 #: measured ones (a 5 Hz log for a 1 kHz trial; 100 Hz is the slowest for 1 kHz).
 MAX_SPACING_STEPS = 10
+#: A log may span at most this many times its sample count in median periods (pauses
+#: longer in total are refused: resampling them would cost more than the log itself).
+MAX_SPAN_FACTOR = 4
 
 
 @dataclass(frozen=True)
@@ -103,8 +106,9 @@ def align(log_: MeasuredLog, t: np.ndarray, q_ref: np.ndarray, cfg: MeasurementC
             raise MeasuredDataError(f"{name} has shape {np.shape(a)}, expected ({len(t)}, {nv})")
     dT, t = float(t[1] - t[0]), t - t[0]
     _check_rate(log_, dT)
-    try:
-        return _align(log_, t, dT, q_ref, cfg, command_t0, q_pred)
+    try:  # overflow shows as non-finite results, checked in _align
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return _align(log_, t, dT, q_ref, cfg, command_t0, q_pred)
     except (ValueError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError) as exc:
         raise MeasuredDataError(
             f"{_src(log_)}: the log cannot be resampled onto the trial's grid "
@@ -248,6 +252,13 @@ class _Uniform:
         rate = log_.rate_hz
         self.h = 1.0 / rate
         K = int(np.floor((log_.t[-1] - log_.t[0]) / self.h + 1e-9))
+        M = len(log_.t)
+        if K > MAX_SPAN_FACTOR * M:  # long pauses: the uniform grid would dwarf the log
+            raise MeasuredDataError(
+                f"{_src(log_)}: the log spans {log_.t[-1] - log_.t[0]:.6g} s, "
+                f"{K / M:.3g} times as long as its {M} samples at their median spacing "
+                f"({self.h * 1e3:.4g} ms) take: it has long pauses. Cut the log to the "
+                "trial (from just before the command starts to just after it ends).")
         self.t = log_.t[0] + np.arange(K + 1) * self.h
         cutoffs = []
         self.antialias_hz = None
