@@ -10,8 +10,9 @@ Formats (docs/measured-data.md has the full description):
 - ROS: `sensor_msgs/msg/JointState` on a topic (default `/joint_states`) of a ROS 1 `.bag`,
   a ROS 2 bag folder (or its `.db3` / `.mcap` file), read with rosbags (extra `ilc_pin[ros]`).
   Time is the header stamp (the bag's receive time when every stamp is zero); `velocity`
-  gives v and `effort` gives u when every message carries them; the stamp of the first
-  std_msgs/msg/Header on `/ilc_pin/command_start`, if any, gives command_t0.
+  gives v and `effort` gives u when every message carries them; the stamp of the
+  std_msgs/msg/Header on `/ilc_pin/command_start`, if any, gives command_t0
+  (limits: docs/guide/measured-logs.md).
 
 Joint names are mapped to the model's order; extra joints are ignored.
 """

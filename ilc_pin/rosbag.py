@@ -37,7 +37,7 @@ def _rosbags() -> Any:
 
 
 #: Topic of the command's start: std_msgs/msg/Header messages whose stamp is the log time at
-#: which the controller started playing the command (the first one counts).
+#: which the controller started playing the command (two different stamps are an error).
 COMMAND_TOPIC = "/ilc_pin/command_start"
 HEADER = "std_msgs/msg/Header"
 
