@@ -12,7 +12,9 @@ of the aligned trial (max over samples and joints, rad).
 A long log (`--long-rows`, default 2e6 rows of t, q_joint1, q_joint2 at 1 kHz, ~90 MB: a
 33-minute log) is read in a fresh process twice: at the default size budget (refused before
 parsing; the time to the refusal) and with the budget raised to fit it (time and peak RSS of
-the whole process, imports included: VmHWM, Linux; the arrays are 2e6 x 3 x 8 B = 48 MB).
+the whole process, imports included: VmHWM, Linux; the arrays are 2e6 x 3 x 8 B = 48 MB),
+then also aligned onto a 1 s trial whose start the log gives (command_t0 = 1000 s: the log
+is cut to the trial window before it is resampled).
 
     python benchmarks/measured_io.py [--repeats 5] [--seeds 10] [--long-rows 2000000]
 """
@@ -60,6 +62,15 @@ from ilc_pin.measured import read_measured
 try:
     m = read_measured(sys.argv[1], ("joint1", "joint2"), max_mb=float(sys.argv[2]))
     what = f"read {m.q.shape[0]} samples"
+    if sys.argv[3] == "align":
+        import numpy as np
+        from ilc_pin.alignment import align
+        from ilc_pin.config import MeasurementCfg
+        t = np.arange(1001) * 1e-3  # a 1 s trial at 1 kHz, started at log time 1000 s
+        q_ref = np.column_stack([np.sin(1000 + t), np.cos(1000 + t)])
+        t1 = time.perf_counter()
+        align(m, t, q_ref, MeasurementCfg())
+        what += f", aligned a 1 s trial in {time.perf_counter() - t1:.2f} s"
 except MeasuredDataError as exc:
     what = f"refused: {str(exc)[:70]}..."
 peak = next(line for line in open("/proc/self/status") if line.startswith("VmHWM"))
@@ -75,16 +86,16 @@ def long_log(rows: int) -> None:
         path = Path(tmp) / "long.csv"
         t = np.arange(rows) * 1e-3
         with path.open("w") as f:
-            f.write("t,q_joint1,q_joint2\n")
+            f.write("# command_t0: 1000.0\nt,q_joint1,q_joint2\n")
             np.savetxt(f, np.column_stack([t, np.sin(t) + 1e-9, np.cos(t) + 1e-9]),
                        fmt="%.15g", delimiter=",")
         mb = path.stat().st_size / 1e6
         print(f"long log: {rows} rows, {mb:.1f} MB")
         env = dict(os.environ, PYTHONPATH=str(ROOT))
-        for budget in (MAX_LOG_MB, 2 * mb):
-            out = subprocess.run([sys.executable, "-c", READ_ONE, str(path), str(budget)],
+        for budget, then in ((MAX_LOG_MB, ""), (2 * mb, ""), (2 * mb, "align")):
+            out = subprocess.run([sys.executable, "-c", READ_ONE, str(path), str(budget), then],
                                  capture_output=True, text=True, env=env, check=True).stdout
-            print(f"  budget {budget:g} MB: {out.strip()}")
+            print(f"  budget {budget:.0f} MB: {out.strip()}")
 
 
 def main() -> None:

@@ -51,6 +51,9 @@ MAX_SPACING_STEPS = 10
 #: A log may span at most this many times its sample count in median periods (pauses
 #: longer in total are refused: resampling them would cost more than the log itself).
 MAX_SPAN_FACTOR = 4
+#: Seconds of log kept on each side of the trial window (beyond max_delay) when a long
+#: log with a known start is cut to the trial: room for the filters' edge transients.
+CROP_MARGIN_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -119,11 +122,15 @@ def align(log_: MeasuredLog, t: np.ndarray, q_ref: np.ndarray, cfg: MeasurementC
 def _align(log_: MeasuredLog, t: np.ndarray, dT: float, q_ref: np.ndarray,
            cfg: MeasurementCfg, command_t0: float | None, q_pred: np.ndarray | None
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, Alignment]:
+    command_t0 = log_.command_t0 if command_t0 is None else command_t0
+    rate, first = log_.rate_hz, float(log_.t[0])
+    log_ = _cropped(log_, cfg, command_t0, float(t[-1]))
     origin = float(log_.t[0])  # computed in time since the first sample: Unix-time stamps
     local = dataclasses.replace(log_, t=log_.t - origin)  # keep their sub-microsecond detail
-    uniform = _Uniform(local, cfg, dT)
+    ahead = (origin - first) * rate  # the whole log's grid, continued into the cut log
+    phase = (np.ceil(ahead - 1e-9) - ahead) / rate
+    uniform = _Uniform(local, cfg, dT, rate, phase)
     target = q_ref if q_pred is None else q_pred
-    command_t0 = log_.command_t0 if command_t0 is None else command_t0
     s, delay, method = _locate(log_, uniform, target, t, cfg, command_t0)
     identified = method != "cross_correlation"
     shift = delay if cfg.compensate_delay else 0.0
@@ -140,9 +147,28 @@ def _align(log_: MeasuredLog, t: np.ndarray, dT: float, q_ref: np.ndarray,
                 "not finite (its values are too large or too irregular to interpolate); "
                 "check the logger's units and the samples.")
     residual = float(np.sqrt(np.mean((q - q_ref) ** 2)))
-    return q, v, u, Alignment(origin + s, delay, method, log_.rate_hz, uniform.velocity,
+    return q, v, u, Alignment(origin + s, delay, method, rate, uniform.velocity,
                               identified, bool(cfg.compensate_delay and identified),
                               uniform.antialias_hz, cfg.lowpass_hz, residual)
+
+
+def _cropped(log_: MeasuredLog, cfg: MeasurementCfg, command_t0: float | None,
+             T: float) -> MeasuredLog:
+    """The log cut to the trial window (start +- max_delay, then CROP_MARGIN_S more on each
+    side) when the start is known and the log is much longer: a long log then costs the
+    resampling no more than a short one. A start found by matching needs the whole log."""
+    start, method = _start(log_, cfg, command_t0)
+    if method == "cross_correlation":
+        return log_
+    margin = cfg.max_delay + max(CROP_MARGIN_S, 200.0 / log_.rate_hz)
+    lo = int(np.searchsorted(log_.t, start - margin)) - 1
+    hi = int(np.searchsorted(log_.t, start + T + margin)) + 1
+    lo, hi = max(lo, 0), min(hi, len(log_.t))
+    if hi - lo < 0.5 * len(log_.t) and hi - lo >= 2:
+        return dataclasses.replace(log_, t=log_.t[lo:hi], q=log_.q[lo:hi],
+                                   v=None if log_.v is None else log_.v[lo:hi],
+                                   u=None if log_.u is None else log_.u[lo:hi])
+    return log_
 
 
 def _locate(log_: MeasuredLog, uniform: "_Uniform", target: np.ndarray, t: np.ndarray,
@@ -248,10 +274,13 @@ def _check_gaps(log_: MeasuredLog, t0: float, t1: float, origin: float) -> None:
 class _Uniform:
     """The log on a uniform grid at its median rate, filtered; read at any times by splines."""
 
-    def __init__(self, log_: MeasuredLog, cfg: MeasurementCfg, dT: float) -> None:
-        rate = log_.rate_hz
+    def __init__(self, log_: MeasuredLog, cfg: MeasurementCfg, dT: float,
+                 rate: float | None = None, phase: float = 0.0) -> None:
+        """rate [Hz]: the grid's rate (default: the log's median); phase [s]: the grid's
+        first time after the log's first sample (a cut log keeps the whole log's grid)."""
+        rate = log_.rate_hz if rate is None else rate
         self.h = 1.0 / rate
-        K = int(np.floor((log_.t[-1] - log_.t[0]) / self.h + 1e-9))
+        K = int(np.floor((log_.t[-1] - log_.t[0] - phase) / self.h + 1e-9))
         M = len(log_.t)
         if K > MAX_SPAN_FACTOR * M:  # long pauses: the uniform grid would dwarf the log
             raise MeasuredDataError(
@@ -259,7 +288,7 @@ class _Uniform:
                 f"{K / M:.3g} times as long as its {M} samples at their median spacing "
                 f"({self.h * 1e3:.4g} ms) take: it has long pauses. Cut the log to the "
                 "trial (from just before the command starts to just after it ends).")
-        self.t = log_.t[0] + np.arange(K + 1) * self.h
+        self.t = log_.t[0] + phase + np.arange(K + 1) * self.h
         cutoffs = []
         self.antialias_hz = None
         if 1.0 / dT < 0.99 * rate:

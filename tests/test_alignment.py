@@ -236,6 +236,23 @@ def test_values_that_overflow_the_resampling_are_a_measured_data_error(trial):
         align(bad, trial.t, trial.r[:, :2], MeasurementCfg(), q_pred=trial.q)
 
 
+@pytest.mark.parametrize("velocity", ["measured", "estimate"])
+def test_a_long_log_with_a_known_start_is_cut_to_the_trial_without_changing_it(
+        trial, monkeypatch, velocity):
+    """A 20 s lead-in and a 20 s tail around a 1 s trial: the log cut to the window (plus
+    CROP_MARGIN_S) gives the trial the whole log gives, to 1e-9 rad."""
+    from ilc_pin import alignment
+
+    log = robot_log(trial, lead_in=20.0, tail=20.0, velocity=True)
+    cfg = MeasurementCfg(velocity=velocity)
+    cut = align(log, trial.t, trial.r[:, :2], cfg, q_pred=trial.q)
+    monkeypatch.setattr(alignment, "_cropped", lambda log_, *_: log_)
+    whole = align(log, trial.t, trial.r[:, :2], cfg, q_pred=trial.q)
+    assert np.abs(cut[0] - whole[0]).max() < 1e-9
+    assert np.abs(cut[1] - whole[1]).max() < 1e-9
+    assert cut[3].start == whole[3].start and abs(cut[3].delay - whole[3].delay) < 1e-12
+
+
 # ---- fuzz: any log and settings give a trial on the grid or a MeasuredDataError ------------
 
 from hypothesis import event, given, settings  # noqa: E402
