@@ -79,6 +79,8 @@ MAX_LINE_CHARS = 65_536
 #: the numbers are not a robot's motion (and would overflow the resampling).
 MAX_VALUE = 1e6
 MAX_TIME = 1e11
+#: The most entries a ROS 2 bag folder may hold (it is walked before it is read).
+MAX_BAG_FILES = 1000
 #: The flag that raises the size budget, named in the refusal.
 BUDGET_FLAG = "--max-log-mb"
 
@@ -178,8 +180,16 @@ def _size(path: Path, where: str) -> int:
     """Bytes of a file, or of a folder's files (each must be a regular file)."""
     if not path.is_dir():
         return os.stat(path).st_size
-    total = 0
+    if not (path / "metadata.yaml").is_file():
+        raise MeasuredDataError(f"{where}: a folder is read as a ROS 2 bag, but it has no "
+                                "metadata.yaml; give the bag's folder or one of its files")
+    total, seen = 0, 0
     for root, dirs, files in os.walk(path):
+        seen += len(files) + len(dirs)
+        if seen > MAX_BAG_FILES:
+            raise MeasuredDataError(f"{where}: the folder holds more than {MAX_BAG_FILES} "
+                                    "files and folders; a ROS 2 bag folder holds its "
+                                    "metadata.yaml and a few .db3 / .mcap files")
         for name in files + dirs:
             st = os.lstat(os.path.join(root, name))
             if stat.S_ISDIR(st.st_mode):
