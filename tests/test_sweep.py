@@ -537,3 +537,11 @@ def test_without_dask_the_sweep_falls_back_to_local_processes(tmp_path) -> None:
                             "tcp://127.0.0.1:1"], env=ENV, capture_output=True, text=True,
                            timeout=300, cwd=tmp_path)
     assert again.returncode == 2 and "needs Dask: pip install 'ilc_pin[dask]'" in again.stderr
+
+
+@pytest.mark.parametrize("path", ["feedback." + "K" * 5000, "x" * 5000,
+                                  "feedback.Kv" + "[0]" * 2000])
+def test_a_long_sweep_path_is_echoed_cut_in_a_short_message(tmp_path, path):
+    with pytest.raises(ConfigError) as err:
+        grid(tmp_path, parameters=[{"path": path, "values": [1.0, 2.0]}])
+    assert len(str(err.value)) < 900 and "characters)" in str(err.value), str(err.value)
