@@ -268,3 +268,37 @@ def test_the_python_api_takes_a_measured_log_object(tmp_path, short):
     assert res.alignment["method"] == "command_stamps"
     with pytest.raises(IlcError, match="--seed starts a session"):
         s.step(log, seed=tmp_path)
+
+
+def test_step_refuses_a_log_beyond_its_size_budget_and_max_log_mb_raises_it(tmp_path, short,
+                                                                            capsys):
+    cfg, _, robot = short
+    directory = started(tmp_path, short)
+    path = logged(tmp_path, robot, directory, "t0.csv")
+    budget = 0.5 * path.stat().st_size / 1e6
+    before = snapshot(directory)
+    capsys.readouterr()
+    args = ["step", str(cfg), "--session", str(directory), "--measured", str(path)]
+    assert main(args + ["--max-log-mb", f"{budget}"]) == 2
+    err = capsys.readouterr().err
+    assert "more than the size budget" in err and "--max-log-mb" in err, err
+    assert snapshot(directory) == before
+    assert main(args + ["--max-log-mb", f"{4 * budget}"]) == 0
+
+
+@pytest.mark.timeout(120)
+def test_step_on_a_fifo_exits_2_at_once_and_changes_nothing(tmp_path, short):
+    import os
+    import subprocess
+    import sys
+
+    cfg, _, _ = short
+    directory = started(tmp_path, short)
+    fifo = tmp_path / "trial.csv"
+    os.mkfifo(fifo)
+    before = snapshot(directory)
+    proc = subprocess.run([sys.executable, "-m", "ilc_pin", "step", str(cfg), "--session",
+                           str(directory), "--measured", str(fifo)],
+                          capture_output=True, text=True, timeout=100)
+    assert proc.returncode == 2 and "is a FIFO (named pipe)" in proc.stderr, proc.stderr
+    assert snapshot(directory) == before
