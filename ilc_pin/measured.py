@@ -118,7 +118,8 @@ def read_measured(path: str | Path, joint_names: Sequence[str],
         else:
             from .rosbag import read_bag
 
-            t, q, v, u, t0 = read_bag(path, names, topic, limit)
+            t, q, v, u, t0 = read_bag(path, names, topic, limit,
+                                      f"raise the budget with {BUDGET_FLAG}")
             log_ = MeasuredLog(t, q, v, u, names, str(path), _command_t0(where, t0))
     except MeasuredDataError:
         raise

@@ -42,7 +42,8 @@ COMMAND_TOPIC = "/ilc_pin/command_start"
 HEADER = "std_msgs/msg/Header"
 
 
-def read_bag(path: Path, names: Sequence[str], topic: str, limit: int | None = None
+def read_bag(path: Path, names: Sequence[str], topic: str, limit: int | None = None,
+             raise_budget: str = "raise the budget"
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None,
                         float | None]:
     """(t, q, v, u, command_t0) of the JointState messages on `topic`, columns in the order of
@@ -52,13 +53,14 @@ def read_bag(path: Path, names: Sequence[str], topic: str, limit: int | None = N
     and u from `effort` when every used message has them for every joint, else None;
     command_t0 [s]: the stamp of the messages on COMMAND_TOPIC, if the bag has them (two
     different stamps are an error). limit: the size budget [bytes] of the messages read
-    (unpacked); MeasuredDataError once they exceed it.
+    (unpacked); MeasuredDataError once they exceed it, which says how to `raise_budget`.
     """
     rb = _rosbags()
     where = cut(path, 160)
     starts: list[int] = []
     try:
-        rows = list(_budgeted(_messages(rb, path, topic, starts), where, limit))
+        rows = list(_budgeted(_messages(rb, path, topic, starts), where, limit,
+                              raise_budget))
     except MeasuredDataError:
         raise
     except Exception as exc:  # noqa: BLE001 (a damaged bag fails anywhere in its readers:
@@ -76,19 +78,17 @@ def read_bag(path: Path, names: Sequence[str], topic: str, limit: int | None = N
     return (*_assemble(where, topic, rows, tuple(names)), t0)
 
 
-def _budgeted(rows: Iterator[tuple[int, int, Any, int]], where: str, limit: int | None
-              ) -> Iterator[tuple[int, int, Any]]:
+def _budgeted(rows: Iterator[tuple[int, int, Any, int]], where: str, limit: int | None,
+              raise_budget: str) -> Iterator[tuple[int, int, Any]]:
     """The rows, while the message bytes read stay within `limit`."""
     total = 0
     for stamp, header, msg, size in rows:
         total += size
         if limit is not None and total > limit:
-            from .measured import BUDGET_FLAG
-
             raise MeasuredDataError(
                 f"{where}: the bag's messages unpack to more than the size budget of "
-                f"{limit / 1e6:g} MB for a measured trial; record only the trial, or raise "
-                f"the budget with {BUDGET_FLAG}.")
+                f"{limit / 1e6:g} MB for a measured trial; record only the trial, or "
+                f"{raise_budget}.")
         yield stamp, header, msg
 
 
