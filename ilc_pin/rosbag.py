@@ -12,7 +12,7 @@ import shutil
 import tempfile
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
@@ -152,7 +152,25 @@ def _row(conn: Any, stamp: int, msg: Any, starts: list[int], size: int
     if conn.topic == COMMAND_TOPIC:
         starts.append(_ns(msg.stamp))
     else:
-        yield stamp, _ns(msg.header.stamp), msg, size
+        yield stamp, _ns(msg.header.stamp), _Sample.of(msg), size
+
+
+class _Sample:
+    """What a JointState message gives, kept compact while a bag is read (a deserialized
+    message costs some 2 kB): its joint names (one shared tuple per name list) and owned
+    float arrays of position, velocity, effort."""
+
+    __slots__ = ("effort", "name", "position", "velocity")
+    _names: ClassVar[dict[tuple[str, ...], tuple[str, ...]]] = {}
+
+    @classmethod
+    def of(cls, msg: Any) -> "_Sample":
+        sample = cls()
+        key = tuple(msg.name)
+        sample.name = cls._names.setdefault(key, key) if len(cls._names) < 64 else key
+        for attr in ("position", "velocity", "effort"):
+            setattr(sample, attr, np.array(getattr(msg, attr), dtype=float))
+        return sample
 
 
 def _pick(path: Path, topic: str, connections: list[Any]) -> list[Any]:
