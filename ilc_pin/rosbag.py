@@ -164,7 +164,7 @@ class _Sample:
     _names: ClassVar[dict[tuple[str, ...], tuple[str, ...]]] = {}
 
     @classmethod
-    def of(cls, msg: Any) -> "_Sample":
+    def of(cls, msg: Any) -> _Sample:
         sample = cls()
         key = tuple(msg.name)
         sample.name = cls._names.setdefault(key, key) if len(cls._names) < 64 else key
