@@ -16,7 +16,11 @@ the whole process, imports included: VmHWM, Linux; the arrays are 2e6 x 3 x 8 B 
 then also aligned onto a 1 s trial whose start the log gives (command_t0 = 1000 s: the log
 is cut to the trial window before it is resampled).
 
+A long MCAP bag (`--long-bag`, default 1e5 JointState messages of 6 joints with position,
+velocity and effort, ~28 MB) is read the same way (time and peak RSS).
+
     python benchmarks/measured_io.py [--repeats 5] [--seeds 10] [--long-rows 2000000]
+                                     [--long-bag 100000]
 """
 
 from __future__ import annotations
@@ -59,8 +63,9 @@ import sys, time
 t0 = time.perf_counter()
 from ilc_pin.errors import MeasuredDataError
 from ilc_pin.measured import read_measured
+names = tuple(sys.argv[4].split(","))
 try:
-    m = read_measured(sys.argv[1], ("joint1", "joint2"), max_mb=float(sys.argv[2]))
+    m = read_measured(sys.argv[1], names, max_mb=float(sys.argv[2]))
     what = f"read {m.q.shape[0]} samples"
     if sys.argv[3] == "align":
         import numpy as np
@@ -93,9 +98,28 @@ def long_log(rows: int) -> None:
         print(f"long log: {rows} rows, {mb:.1f} MB")
         env = dict(os.environ, PYTHONPATH=str(ROOT))
         for budget, then in ((MAX_LOG_MB, ""), (2 * mb, ""), (2 * mb, "align")):
-            out = subprocess.run([sys.executable, "-c", READ_ONE, str(path), str(budget), then],
+            out = subprocess.run([sys.executable, "-c", READ_ONE, str(path), str(budget), then,
+                                  "joint1,joint2"],
                                  capture_output=True, text=True, env=env, check=True).stdout
             print(f"  budget {budget:.0f} MB: {out.strip()}")
+
+
+def long_bag(messages: int) -> None:
+    """Write a long MCAP bag and read it in a fresh process."""
+    from ilc_pin.rosbag import write_bag as write_joint_states
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t = 1.0 + np.arange(messages) * 1e-3
+        q = np.column_stack([np.sin(t + j) for j in range(6)])
+        names = [f"j{j}" for j in range(6)]
+        path = write_joint_states(Path(tmp) / "bag", t, q, names, v=q, u=q, storage="mcap")
+        mb = sum(p.stat().st_size for p in path.iterdir()) / 1e6
+        env = dict(os.environ, PYTHONPATH=str(ROOT))
+        out = subprocess.run([sys.executable, "-c", READ_ONE, str(path), str(4 * mb), "",
+                              ",".join(names)],
+                             capture_output=True, text=True, env=env, check=True).stdout
+        print(f"long MCAP bag: {messages} messages x 6 joints (q, v, u), {mb:.1f} MB: "
+              f"{out.strip()}")
 
 
 def main() -> None:
@@ -103,9 +127,12 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--long-rows", type=int, default=2_000_000)
+    parser.add_argument("--long-bag", type=int, default=100_000)
     args = parser.parse_args()
     if args.long_rows:
         long_log(args.long_rows)
+    if args.long_bag:
+        long_bag(args.long_bag)
     data = yaml.safe_load(CONFIG.read_text())
     data["initial_state"] = {"velocity": "at_rest"}
     cfg = parse_config(data, CONFIG.parent)
