@@ -46,7 +46,6 @@ from typing import Any, Self
 
 import numpy as np
 import pinocchio as pin
-import yaml
 
 from . import results
 from .channel import robot_gains
@@ -55,7 +54,7 @@ from .errors import IlcError, LinearizationError, ResultsError, cut
 from .experiment import Experiment, build_experiment
 from .linearization_cache import LinearizationCache
 from .lock import folder_lock
-from .safe_yaml import dump_yaml
+from .safe_yaml import YamlError, dump_yaml, read_yaml
 from .safety import SafetyGate, Verdict, start_error
 from .session_state import (
     FORMAT,
@@ -326,8 +325,8 @@ class Session:
         state = check_state(self.dir, read_state(self.dir), self.config.channel.type)
         text = check_config_file(self.dir, state).decode()
         try:
-            stored = yaml.safe_load(text)
-        except (yaml.YAMLError, RecursionError):
+            stored = read_yaml(text)  # bounded: no alias bombs, no deep nesting
+        except YamlError:
             stored = None
         if not isinstance(stored, dict):
             raise SessionError(f"{self.dir / 'config.yaml'} is not a config (a YAML mapping): "
