@@ -39,10 +39,10 @@ import numpy as np
 import yaml
 
 from ilc_pin import build_experiment, parse_config
-from ilc_pin.alignment import align
-from ilc_pin.logwriters import write_bag, write_csv, write_npz
-from ilc_pin.measured import read_measured
-from ilc_pin.recording import record
+from ilc_pin.io.alignment import align
+from ilc_pin.io.logwriters import write_bag, write_csv, write_npz
+from ilc_pin.io.measured import read_measured
+from ilc_pin.io.recording import record
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / "configs" / "ur5_joint_circle.yaml"
@@ -62,15 +62,15 @@ READ_ONE = """
 import sys, time
 t0 = time.perf_counter()
 from ilc_pin.errors import MeasuredDataError
-from ilc_pin.measured import read_measured
+from ilc_pin.io.measured import read_measured
 names = tuple(sys.argv[4].split(","))
 try:
     m = read_measured(sys.argv[1], names, max_mb=float(sys.argv[2]))
     what = f"read {m.q.shape[0]} samples"
     if sys.argv[3] == "align":
         import numpy as np
-        from ilc_pin.alignment import align
-        from ilc_pin.config import MeasurementCfg
+        from ilc_pin.io.alignment import align
+        from ilc_pin.config.sections import MeasurementCfg
         t = np.arange(1001) * 1e-3  # a 1 s trial at 1 kHz, started at log time 1000 s
         q_ref = np.column_stack([np.sin(1000 + t), np.cos(1000 + t)])
         t1 = time.perf_counter()
@@ -85,7 +85,7 @@ print(f"{time.perf_counter() - t0:.2f} s, peak RSS {int(peak.split()[1]) / 1024:
 
 def long_log(rows: int) -> None:
     """Write a long CSV log and read it in fresh processes (at the default budget, raised)."""
-    from ilc_pin.measured import MAX_LOG_MB
+    from ilc_pin.io.measured import MAX_LOG_MB
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "long.csv"
@@ -106,7 +106,7 @@ def long_log(rows: int) -> None:
 
 def long_bag(messages: int) -> None:
     """Write a long MCAP bag and read it in a fresh process."""
-    from ilc_pin.rosbag import write_bag as write_joint_states
+    from ilc_pin.io.rosbag import write_bag as write_joint_states
 
     with tempfile.TemporaryDirectory() as tmp:
         t = 1.0 + np.arange(messages) * 1e-3

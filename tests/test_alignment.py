@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from scipy.interpolate import CubicHermiteSpline
 
-from ilc_pin.alignment import align
-from ilc_pin.config import DifferentiatorCfg, MeasurementCfg
+from ilc_pin.io.alignment import align
+from ilc_pin.config.sections import DifferentiatorCfg, MeasurementCfg
 from ilc_pin.errors import MeasuredDataError
-from ilc_pin.measured import MeasuredLog
-from ilc_pin.recording import record
+from ilc_pin.io.measured import MeasuredLog
+from ilc_pin.io.recording import record
 from measured_helpers import NAMES, planar_trial
 
 DT = 0.001
@@ -211,7 +211,7 @@ def test_the_alignment_is_stored_as_plain_json(trial):
 def test_a_log_more_than_ten_grid_steps_between_samples_is_refused(trial, rate_hz, refused):
     """The rate rule: the median sample spacing may be at most MAX_SPACING_STEPS (10) steps
     of the trial's grid (1 ms here: a 100 Hz log is the slowest accepted)."""
-    from ilc_pin.alignment import MAX_SPACING_STEPS
+    from ilc_pin.io.alignment import MAX_SPACING_STEPS
 
     assert MAX_SPACING_STEPS == 10
     log = robot_log(trial, rate_hz=rate_hz, jitter=0.0)
@@ -241,7 +241,7 @@ def test_a_long_log_with_a_known_start_is_cut_to_the_trial_without_changing_it(
         trial, monkeypatch, velocity):
     """A 20 s lead-in and a 20 s tail around a 1 s trial: the log cut to the window (plus
     CROP_MARGIN_S) gives the trial the whole log gives, to 1e-9 rad."""
-    from ilc_pin import alignment
+    from ilc_pin.io import alignment
 
     log = robot_log(trial, lead_in=20.0, tail=20.0, velocity=True)
     cfg = MeasurementCfg(velocity=velocity)

@@ -21,13 +21,13 @@ import yaml
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from ilc_pin.alignment import align
-from ilc_pin.config import MeasurementCfg
+from ilc_pin.io.alignment import align
+from ilc_pin.config.sections import MeasurementCfg
 from ilc_pin.errors import IlcError, MeasuredDataError
-from ilc_pin.logwriters import write_bag, write_csv, write_log, write_npz
-from ilc_pin.measured import read_measured
-from ilc_pin.recording import record
-from ilc_pin.session import Session
+from ilc_pin.io.logwriters import write_bag, write_csv, write_log, write_npz
+from ilc_pin.io.measured import read_measured
+from ilc_pin.io.recording import record
+from ilc_pin.session.session import Session
 from measured_helpers import NAMES, planar_trial
 from robot_loop import Robot
 from test_fuzz_config import time_limit, values

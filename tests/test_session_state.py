@@ -14,8 +14,8 @@ import pytest
 import yaml
 
 from ilc_pin.cli import main
-from ilc_pin.logwriters import write_log
-from ilc_pin.session_state import FORMAT
+from ilc_pin.io.logwriters import write_log
+from ilc_pin.session.state import FORMAT
 from robot_loop import Robot
 
 pytestmark = pytest.mark.slow  # the session is played and recorded once, then copied
