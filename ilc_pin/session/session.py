@@ -675,8 +675,13 @@ class Session:
 
 
 def load_session(directory: str | Path) -> dict[str, Any]:
-    """session.json of a session folder (ResultsError if there is none)."""
+    """session.json of a session folder (ResultsError if there is none, SessionError if
+    it is not a readable JSON object)."""
     path = Path(directory) / SESSION_FILE
     if not path.is_file():
         raise ResultsError(f"{directory} is not a learning session (no {SESSION_FILE})")
-    return dict(json.loads(path.read_text()))
+    state = read_state(Path(directory))
+    if not isinstance(state, dict):
+        raise SessionError(f"{cut(path, 160)} holds a JSON {type(state).__name__}, not a "
+                           "session")
+    return state
