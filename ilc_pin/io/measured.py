@@ -152,7 +152,7 @@ def _check_regular(mode: int, where: str) -> None:
         what = ("a FIFO (named pipe)" if stat.S_ISFIFO(mode) else
                 "a character device" if stat.S_ISCHR(mode) else
                 "a block device" if stat.S_ISBLK(mode) else
-                "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+                "a socket" if stat.S_ISSOCK(mode) else "a link or a special file")
         raise MeasuredDataError(
             f"{where} is {what}, not a regular file: a measured trial is read from a file "
             "on disk (or a ROS 2 bag folder); let the logger finish writing, then give the "
