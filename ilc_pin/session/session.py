@@ -236,9 +236,9 @@ class _Transaction:
 
 
 #: The files and folders a step may move into place or delete (relative to the session).
-_STEP_FILES = re.compile(r"(config\.yaml|summary\.json|session\.json|command(_[\w.]+hz)?"
-                         r"\.(npz|csv)|commands/command_\d{4}\.(npz|csv)|trials/trial_\d{4}\.npz"
-                         r"|measured/trial_\d{4}(\.\w+)?|cache/[\w.-]+\.npz)")
+_STEP_FILES = re.compile(r"(config\.yaml|summary\.json|session\.json|command(_[\w.+-]+hz)?"
+                         r"\.(npz|csv)|commands/command_\d{4,}\.(npz|csv)|trials/trial_\d{4,}\.npz"
+                         r"|measured/trial_\d{4,}(\.\w+)?|cache/[\w.-]+\.npz)")
 
 
 def _manifest_ops(directory: Path) -> list[tuple[str, str]]:
