@@ -15,22 +15,21 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 import yaml
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
+from measured_helpers import NAMES, planar_trial
+from robot_loop import Robot
+from test_fuzz_config import time_limit, values
 
-from ilc_pin.io.alignment import align
 from ilc_pin.config.sections import MeasurementCfg
 from ilc_pin.errors import IlcError, MeasuredDataError
+from ilc_pin.io.alignment import align
 from ilc_pin.io.logwriters import write_bag, write_csv, write_log, write_npz
 from ilc_pin.io.measured import read_measured
 from ilc_pin.io.recording import record
 from ilc_pin.session.session import Session
-from measured_helpers import NAMES, planar_trial
-from robot_loop import Robot
-from test_fuzz_config import time_limit, values
 
 pytestmark = pytest.mark.slow
 
@@ -249,7 +248,7 @@ def test_step_on_a_mutated_session_exits_0_2_or_3_without_a_traceback(session_te
     before = snapshot(directory)
     proc = subprocess.run([sys.executable, "-m", "ilc_pin", "step", str(cfg), "--session",
                            str(directory), "--measured", str(log)],
-                          capture_output=True, text=True, timeout=180)
+                          capture_output=True, text=True, timeout=180, check=False)
     assert proc.returncode in (0, 2, 3), proc.stderr
     assert "Traceback" not in proc.stderr, proc.stderr
     if proc.returncode == 2:

@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from robot_loop import Robot
 
 from ilc_pin.cli import main
 from ilc_pin.io.logwriters import write_log
 from ilc_pin.session.state import FORMAT
-from robot_loop import Robot
 
 pytestmark = pytest.mark.slow  # the session is played and recorded once, then copied
 
@@ -86,8 +86,8 @@ DAMAGE = {
         "J": "small"}]}), "'trials[0].J' is 'small'"),
     "format of another version": (lambda d: edit_state(d, lambda s: s | {
         "format": "ilc_pin session 9"}), "written by another version of ilc_pin"),
-    "commands/ missing": (lambda d: shutil.rmtree(d / "commands"), "command_0000.npz is "
-                          "missing"),
+    "commands/ missing": (lambda d: shutil.rmtree(d / "commands"),
+                          "command_0000.npz is missing"),
     "one command missing": (lambda d: (d / "commands" / "command_0001.npz").unlink(),
                             "command_0001.npz is missing"),
     "one command truncated": (lambda d: truncate(d / "commands" / "command_0000.npz"),
