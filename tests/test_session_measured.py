@@ -302,3 +302,12 @@ def test_step_on_a_fifo_exits_2_at_once_and_changes_nothing(tmp_path, short):
                           capture_output=True, text=True, timeout=100)
     assert proc.returncode == 2 and "is a FIFO (named pipe)" in proc.stderr, proc.stderr
     assert snapshot(directory) == before
+
+
+def test_the_help_of_max_log_mb_states_the_default_budget(capsys):
+    from ilc_pin.io.measured import MAX_LOG_MB
+
+    with pytest.raises(SystemExit):
+        main(["step", "--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert f"default {MAX_LOG_MB:g} MB" in help_text
