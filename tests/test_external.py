@@ -164,7 +164,7 @@ def test_run_learns_from_a_robot_program(configs, tmp_path) -> None:
     ("pass", "wrote no measured file"),
     ("import sys; open(sys.argv[2], 'w').write('garbage\\n1,2\\n')", "unusable"),
     ("import os, sys; os.mkfifo(sys.argv[2])", "is a FIFO (named pipe), not a regular file"),
-    ("import os, sys; os.symlink('/dev/zero', sys.argv[2])", "is a character device"),
+    ("import os, sys; os.symlink('/dev/zero', sys.argv[2])", "as a symbolic link"),  # refused before it is opened
     ("import sys; open(sys.argv[2], 'wb').write(bytes(10000))", "holds NUL bytes"),
 ])
 def test_a_robot_program_that_fails_stops_the_run_with_robot_failed(

@@ -285,7 +285,6 @@ def _compile(toolchain: Toolchain, target: Path, force: bool,
     """Compile into a temporary folder, self-check, then rename it into place."""
     import resource
     import shutil
-    import subprocess
     import tempfile
     import time
 
