@@ -76,22 +76,9 @@ def reference_states(exp: Experiment, newton_steps: int = 3) -> tuple[np.ndarray
     if isinstance(out, JointOutput):  # joint angles -> configurations (continuous joints)
         return (r[:, :m].copy() if robot is None else robot.configuration(r[:, :m]),
                 r[:, m:].copy())
-    dt, nq = exp.config.time.dt, len(exp.runner.q0)
-    nv = robot.nv if robot is not None else nq
-    zero = np.zeros(nv)
-    integrate = (lambda q, dq: q + dq) if robot is None else robot.integrate
+    from ilc_pin.model.task import follow
 
-    def J_pinv(q: np.ndarray) -> np.ndarray:
-        return np.linalg.pinv(out.G_all(q[None], zero[None])[0, :m, :nv])
-
-    q, v = np.empty((len(r), nq)), np.empty((len(r), nv))
-    for k in range(len(r)):
-        qk = exp.runner.q0.copy() if k == 0 else integrate(q[k - 1:k], dt * v[k - 1:k])[0]
-        for _ in range(newton_steps if k else 0):
-            step = J_pinv(qk) @ (r[k, :m] - out.measure(qk, zero)[:m])
-            qk = integrate(qk[None], step[None])[0]
-        q[k], v[k] = qk, J_pinv(qk) @ r[k, m:]
-    return q, v
+    return follow(out, r, exp.runner.q0, exp.config.time.dt, newton_steps)
 
 
 def reference_trial(exp: Experiment) -> Trial:

@@ -496,7 +496,45 @@ def place(cfg: Config, robot: Robot) -> Placement | None:
     if len(axes) < 2:
         raise ConfigError(f"'reference': a robot_circle needs two task axes; frame '{frame}' "
                           f"moves along {len(axes)}")
-    return placement.task_circle(robot, frame, axes, ref.fraction)
+    return _clear_task_circle(cfg, robot, frame, axes)
+
+
+#: Start postures tried for a task-space robot_circle before it is refused.
+PLACEMENT_TRIES = 8
+
+
+def _clear_task_circle(cfg: Config, robot: Robot, frame: str, axes: list[int]) -> Placement:
+    """The task circle from the most manipulable start posture whose whole circle the arm
+    can follow without coming near a singular posture (manipulability above 1.5 times the
+    output's singular_threshold times the start's: the run's own stop rule, with a margin
+    for the learning trials' deviation from the reference); else the next posture,
+    up to PLACEMENT_TRIES; else a ConfigError saying where the best one failed."""
+    from ilc_pin.model.task import least_manipulable
+
+    t = np.arange(cfg.time.N + 1) * cfg.time.dt
+    worst: tuple[float, int, int] | None = None
+    for i, theta0 in enumerate(placement.task_starts(robot, frame, axes)[:PLACEMENT_TRIES]):
+        placed = placement.task_circle(robot, frame, axes, cfg.reference.fraction, theta0)
+        q0 = robot.configuration(theta0)
+        output = build_output(cfg, robot, theta0)
+        start = output.measure(q0, np.zeros(robot.nv))[:output.m]
+        r = build_reference(cfg, start, output.m, placed).sample(t)
+        k, ratio, miss = least_manipulable(output, r, q0, cfg.time.dt)  # type: ignore[arg-type]
+        if ratio > 1.5 * output.singular_threshold and miss < 1e-3 * placed.amplitude:
+            if i:
+                log.info("task circle: start posture %d of %d keeps the arm clear of "
+                         "singular postures", i + 1, PLACEMENT_TRIES)
+            return placed
+        if worst is None or ratio > worst[0]:
+            worst = (ratio, k, i)
+    assert worst is not None
+    raise ConfigError(
+        f"'reference': the task circle of radius {placed.amplitude:.3g} m passes near a "
+        f"singular posture of '{robot.name}' from each of the {PLACEMENT_TRIES} most "
+        f"manipulable start postures (at best, manipulability falls to {worst[0]:.2g} of the "
+        f"start's at t = {worst[1] * cfg.time.dt:.3g} s, or the arm cannot follow it); "
+        "lower 'reference.fraction', track fewer axes ('output.axes') or give "
+        "'initial_state.q0'")
 
 
 def _initial_angles(cfg: Config, robot: Robot) -> np.ndarray:

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 from ilc_pin.config.sections import parse_config
+from ilc_pin.errors import ConfigError
 from ilc_pin.experiment import build_experiment
 from ilc_pin.model.placement import joint_circle, movable_axes, ranges, task_circle
 from ilc_pin.model.robot import load_robot
@@ -54,3 +58,49 @@ def test_frame_and_axes_auto_pick_the_tool_and_its_axes() -> None:
             "output": {"type": "task", "frame": "auto", "axes": "auto"}}
     exp = build_experiment(parse_config(data))
     assert exp.output.frame == "panda_hand" and exp.output.axes == [0, 1, 2]
+
+
+def _task_template(robot: str, *sets: str):
+    from ilc_pin.config.sections import load_config
+
+    return load_config(Path(__file__).resolve().parents[1] / "configs/templates/task_circle.yaml",
+                       [f"robot.source={robot}", *sets])
+
+
+@pytest.mark.parametrize("robot", ["planar_3link", "ur5", "panda", "so100"])
+def test_a_task_circle_whose_path_stays_clear_keeps_the_most_manipulable_start(robot) -> None:
+    from ilc_pin.experiment import place
+    from ilc_pin.model import placement
+    from ilc_pin.model.build import build_robot
+    from ilc_pin.model.task import task_frame_and_axes
+
+    cfg = _task_template(robot)
+    arm = build_robot(cfg.robot)
+    frame, axes = task_frame_and_axes(cfg, arm)
+    assert np.array_equal(place(cfg, arm).theta0, placement.task_start(arm, frame, axes))
+
+
+def test_a_task_circle_that_passes_near_a_singularity_moves_to_a_start_that_clears_it() -> None:
+    from ilc_pin.experiment import build_experiment, place
+    from ilc_pin.model import placement
+    from ilc_pin.model.build import build_robot
+    from ilc_pin.model.task import least_manipulable, task_frame_and_axes
+
+    cfg = _task_template("planar_3link", "reference.fraction=0.2")
+    arm = build_robot(cfg.robot)
+    frame, axes = task_frame_and_axes(cfg, arm)
+    first = placement.task_start(arm, frame, axes)
+    chosen = place(cfg, arm)
+    assert not np.array_equal(chosen.theta0, first)
+    exp = build_experiment(cfg)
+    k, ratio, miss = least_manipulable(exp.output, exp.runner.r, exp.runner.q0, cfg.time.dt)
+    assert ratio > 1.5 * exp.output.singular_threshold and miss < 1e-3 * chosen.amplitude
+
+
+def test_a_task_circle_no_start_can_follow_clear_of_singularities_is_refused_with_why() -> None:
+    from ilc_pin.experiment import build_experiment
+
+    cfg = _task_template("planar_3link", "output.singular_threshold=0.7")
+    with pytest.raises(ConfigError, match=r"passes near a singular posture of 'planar_3link' "
+                       r"from each of the 8 most manipulable start postures.*reference.fraction"):
+        build_experiment(cfg)

@@ -79,18 +79,28 @@ def postures(robot: Robot) -> list[np.ndarray]:
                        for _ in range(CANDIDATES - 1)]
 
 
-def task_start(robot: Robot, frame: str, axes: list[int]) -> np.ndarray:
-    """The most manipulable of `CANDIDATES` seeded postures (middle half of the ranges)."""
+def task_starts(robot: Robot, frame: str, axes: list[int]) -> list[np.ndarray]:
+    """The `CANDIDATES` seeded postures (middle half of the ranges), most manipulable
+    first (stable order for equal values)."""
     def w(theta: np.ndarray) -> float:
         J = robot.jacobian(robot.configuration(theta), frame)[axes]
         return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
-    return max(postures(robot), key=w).copy()
+    found = postures(robot)
+    order = sorted(range(len(found)), key=lambda i: -w(found[i]))
+    return [found[i].copy() for i in order]
 
 
-def task_circle(robot: Robot, frame: str, axes: list[int], fraction: float) -> Placement:
-    """The task-space circle of the module docstring; axes: the tracked world axes."""
-    theta0 = task_start(robot, frame, axes)
-    return Placement(theta0, fraction * reach(robot, frame)[1], (0, 1))
+def task_start(robot: Robot, frame: str, axes: list[int]) -> np.ndarray:
+    """The most manipulable of `CANDIDATES` seeded postures (middle half of the ranges)."""
+    return task_starts(robot, frame, axes)[0]
+
+
+def task_circle(robot: Robot, frame: str, axes: list[int], fraction: float,
+                theta0: np.ndarray | None = None) -> Placement:
+    """The task-space circle of the module docstring; axes: the tracked world axes;
+    theta0: the start posture (default: the most manipulable candidate)."""
+    start = task_start(robot, frame, axes) if theta0 is None else theta0
+    return Placement(start, fraction * reach(robot, frame)[1], (0, 1))
 
 
 def reach(robot: Robot, frame: str) -> tuple[np.ndarray, float]:

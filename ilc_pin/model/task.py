@@ -133,6 +133,51 @@ class TaskOutput(OutputMap):
         return out
 
 
+def follow(output: OutputMap, r: np.ndarray, q0: np.ndarray, dt: float,
+           newton_steps: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Joint states q (K, nq), v (K, nv) that follow the task reference r (K, 2m), sampled
+    every dt [s], by differential inverse kinematics from q0: q_k predicted from
+    q_{k-1} + dt v_{k-1}, corrected by Newton steps q += J^+ (r1_k - p(q)), and the
+    least-norm velocity v_k = J(q_k)^+ r2_k (J the position rows of the output's G)."""
+    m, robot = output.m, getattr(output, "robot", None)
+    nq = len(q0)
+    nv = robot.nv if robot is not None else nq
+    zero = np.zeros(nv)
+    integrate = (lambda q, dq: q + dq) if robot is None else robot.integrate
+
+    def J_pinv(q: np.ndarray) -> np.ndarray:
+        return np.linalg.pinv(output.G_all(q[None], zero[None])[0, :m, :nv])
+
+    q, v = np.empty((len(r), nq)), np.empty((len(r), nv))
+    for k in range(len(r)):
+        qk = q0.copy() if k == 0 else integrate(q[k - 1:k], dt * v[k - 1:k])[0]
+        for _ in range(newton_steps if k else 0):
+            step = J_pinv(qk) @ (r[k, :m] - output.measure(qk, zero)[:m])
+            qk = integrate(qk[None], step[None])[0]
+        q[k], v[k] = qk, J_pinv(qk) @ r[k, m:]
+    return q, v
+
+
+#: Points at which `least_manipulable` follows a reference (every k-th sample).
+FOLLOW_POINTS = 200
+
+
+def least_manipulable(output: TaskOutput, r: np.ndarray, q0: np.ndarray, dt: float
+                      ) -> tuple[int, float, float]:
+    """(sample k, w_k / w(q0), tracking miss [m]) at the least manipulable point of the
+    joint path that follows r (`follow` on every k-th of about FOLLOW_POINTS samples, with
+    Newton steps enough for the coarser step): what the run's singularity stop would see."""
+    stride = max(1, len(r) // FOLLOW_POINTS)
+    idx = np.arange(0, len(r), stride)
+    q, _ = follow(output, r[idx], q0, dt * stride, newton_steps=5)
+    w0 = manipulability(output.position_jacobian(q0)[1])
+    w = np.array([manipulability(output.position_jacobian(qk)[1]) for qk in q])
+    miss = max(float(np.linalg.norm(output.position_jacobian(qk)[0] - r[k, :output.m]))
+               for qk, k in zip(q, idx))
+    i = int(np.argmin(w))
+    return int(idx[i]), float(w[i] / w0) if w0 > 0 else 0.0, miss
+
+
 def build_task_output(cfg: "Config", robot: Robot) -> TaskOutput:
     """The task output of a config, with its checks (frame, axes)."""
     out = cfg.output
