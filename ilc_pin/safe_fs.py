@@ -170,7 +170,7 @@ def open_write(path: str | Path, root: str | Path | None = None, mode: str = "wb
     path = check_path(path, root)
     try:
         fd = os.open(path, WRITE_FLAGS, 0o666)  # the umask applies
-    except OSError as exc:
+    except OSError:
         if os.path.islink(path):
             raise link_error(path, "write") from None
         raise
