@@ -15,19 +15,20 @@
         random:
           plant.robot.inertia[*].scale: {uniform: [0.8, 1.2]}   # [*]: every entry
           conditions.seed: {integers: [0, 1000000]}
-    derived: {learning.updates[0].Lp: "Lv * ratio"}       # + - * / ** of parameter names
+    derived: {learning.updates[0].Lp: "Lv * ratio"}       # arithmetic of parameter names
+    max_members: 20000                    # the member budget (default MAX_MEMBERS)
 
 Member i of the crossed entries is a plain dict of overrides (path -> value); its config
 is the base with `set`, the member's values and `derived` applied, validated like a file.
+Members are made one at a time (`axes.py`); a sweep of more than the member budget is
+refused from the file alone. No config value may be set by two parameters (or `derived`).
 """
 
 from __future__ import annotations
 
-import ast
-import itertools
 import math
-import operator
 import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Iterator, Literal
@@ -36,9 +37,14 @@ import numpy as np
 
 from ..config import Config, Strict, parse_config
 from ..errors import ConfigError
-from ..overrides import apply_overrides, format_path, format_value, parse_path
+from ..overrides import apply_overrides, format_path, format_value
 from ..safe_yaml import YamlError, check_plain, read_yaml_file
 from ..schema import Field, PositiveInt, ValidationError, model_validator
+from .axes import Axis, make_axis, overlapping, product
+from .expression import Expression, parse_expression, shown
+
+#: Members a sweep may have unless its file (`max_members`) or `--max-members` says more.
+MAX_MEMBERS = 10_000
 
 
 class RangeCfg(Strict):
@@ -51,13 +57,24 @@ class RangeCfg(Strict):
 
     @model_validator(mode="after")
     def _positive_for_log(self) -> "RangeCfg":
+        if not (math.isfinite(self.start) and math.isfinite(self.stop)
+                and math.isfinite(self.stop - self.start)):
+            raise ValueError(f"start and stop must be finite numbers within +-{MAX_SPAN:g} "
+                             "of each other")
         if self.scale == "log" and min(self.start, self.stop) <= 0:
             raise ValueError("a log range needs start > 0 and stop > 0")
         return self
 
-    def values(self) -> list[float]:
+    def values(self) -> np.ndarray:
+        """The values, shape (num,) (8 bytes each; a member's value is made from them)."""
         f = np.geomspace if self.scale == "log" else np.linspace
-        return [float(x) for x in f(self.start, self.stop, self.num)]
+        return f(self.start, self.stop, self.num)
+
+
+#: Largest |stop - start| of a range or |high - low| of a distribution (numpy draws
+#: low + (high - low) * u: the span itself must be a finite float).
+MAX_SPAN = sys.float_info.max
+INT64 = (-2**63, 2**63 - 1)
 
 
 class DistributionCfg(Strict):
@@ -77,6 +94,13 @@ class DistributionCfg(Strict):
             raise ValueError("give exactly one of uniform, loguniform, normal, integers, "
                              f"choice (got {', '.join(given) or 'none'})")
         lo, hi = getattr(self, given[0])[:2] if given[0] != "choice" else (0, 1)
+        if given[0] == "integers" and not INT64[0] <= lo < hi <= INT64[1]:
+            raise ValueError("integers: expected [low, high) with low < high, within the "
+                             "64-bit integers (+-9.2e18)")
+        if given[0] != "integers" and not (math.isfinite(lo) and math.isfinite(hi)
+                                           and math.isfinite(hi - lo)):
+            raise ValueError(f"{given[0]}: expected two finite numbers within +-{MAX_SPAN:g} "
+                             "of each other")
         if given[0] in ("uniform", "loguniform", "integers") and not lo < hi:
             raise ValueError(f"{given[0]}: expected [low, high] with low < high")
         if given[0] == "loguniform" and lo <= 0:
@@ -86,6 +110,13 @@ class DistributionCfg(Strict):
         return self
 
     def draw(self, rng: np.random.Generator) -> Any:
+        """One value; a float draw that is not finite (a huge normal) is a ValueError."""
+        value = self._draw(rng)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"drew {value}: make the distribution narrower")
+        return value
+
+    def _draw(self, rng: np.random.Generator) -> Any:
         if self.uniform:
             return float(rng.uniform(*self.uniform))
         if self.loguniform:
@@ -160,6 +191,7 @@ class SweepCfg(Strict):
     set: dict[str, Any] = {}
     parameters: Annotated[list[ParameterCfg], Field(min_length=1)]
     derived: dict[str, str] = {}
+    max_members: PositiveInt | None = None
 
     @model_validator(mode="after")
     def _one_base(self) -> "SweepCfg":
@@ -199,8 +231,9 @@ class Sweep:
     base_dir: Path
     source: str
     name: str
-    axes: tuple[tuple[dict[str, Any], ...], ...]
-    """Per crossed entry, its points: each point maps "column" / "set" to dicts."""
+    axes: tuple[Axis, ...]
+    """Per crossed entry, a lazy axis of its points."""
+    derived: tuple[tuple[str, Expression], ...] = ()
 
     @property
     def size(self) -> int:
@@ -208,27 +241,30 @@ class Sweep:
 
     @property
     def columns(self) -> list[str]:
-        return [c for axis in self.axes for c in axis[0]["columns"]]
+        return [c for axis in self.axes for c in axis.columns]
 
     @property
     def short_columns(self) -> list[str]:
         """Columns without the individual random draws (their sample index stays)."""
-        return [c for axis in self.axes for c in axis[0]["columns"]
-                if not axis[0]["random"] or c in axis[0]["names"] and c.isidentifier()]
+        return [c for axis in self.axes for c in axis.columns
+                if not axis.random or c in axis.names and c.isidentifier()]
 
     @property
     def random_columns(self) -> list[str]:
         """Columns of random parameters (their values differ in every member)."""
-        return [c for axis in self.axes for c in axis[0]["columns"] if axis[0]["random"]]
+        return [c for axis in self.axes for c in axis.columns if axis.random]
 
     def members(self) -> Iterator[Member]:
         """Every member, in order (first parameter varies slowest), made on demand."""
-        for i, points in enumerate(itertools.product(*self.axes)):
-            columns = {k: v for p in points for k, v in p["columns"].items()}
-            sets = [kv for p in points for kv in p["set"]]
-            values = {k: v for p in points for k, v in p["names"].items()}
-            derived = [(path, _evaluate(expr, values, path)) for path, expr in
-                       self.cfg.derived.items()]
+        for i, points in enumerate(product(self.axes)):
+            columns = {k: v for p in points for k, v in p.columns.items()}
+            sets = [kv for p in points for kv in p.set]
+            values = {k: v for p in points for k, v in p.names.items()}
+            try:
+                derived = [(path, expr.evaluate(values)) for path, expr in self.derived]
+            except ConfigError as exc:
+                raise ConfigError(f"{self.source}: member {i} ({_describe_columns(columns)})"
+                                  f": {exc}") from None
             overrides = tuple(list(self.cfg.set.items()) + sets + derived)
             yield Member(i, columns | {p: v for p, v in derived}, overrides)
 
@@ -251,9 +287,13 @@ def _describe_columns(columns: dict[str, Any]) -> str:
 
 # ---- loading --------------------------------------------------------------------------
 
-def parse_sweep(data: Any, base_dir: Path, source: str = "sweep") -> Sweep:
+def parse_sweep(data: Any, base_dir: Path, source: str = "sweep",
+                max_members: int | None = None) -> Sweep:
     """Validate sweep data (as loaded from YAML) and its first member's config; relative
-    paths are against base_dir. Every path is checked before anything runs."""
+    paths are against base_dir. Every path is checked before anything runs.
+
+    max_members: the budget of members (default: the file's `max_members`, else
+    MAX_MEMBERS); a larger sweep is refused before any member is made."""
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: expected a mapping of keys at the top level, got "
                           f"{type(data).__name__}")
@@ -265,23 +305,47 @@ def parse_sweep(data: Any, base_dir: Path, source: str = "sweep") -> Sweep:
     except ValidationError as exc:
         msgs = [_describe_sweep_error(e) for e in exc.errors()]
         raise ConfigError(f"{source}: invalid sweep:\n  - " + "\n  - ".join(msgs)) from None
+    _check_budget(cfg, max_members, source)
     base, base_from = _base(cfg, base_dir, source)
     origins = {path: "'set'" for path in cfg.set}
     with_set = _apply_named(base, list(cfg.set.items()), origins, source)
-    axes = tuple(_points(p, with_set, f"parameters[{i}]", source, origins)
+    axes = tuple(make_axis(p, with_set, f"parameters[{i}]", source)
                  for i, p in enumerate(cfg.parameters))
-    names = {n for axis in axes for n in axis[0]["names"] if n.isidentifier()}
-    for path, expr in cfg.derived.items():
-        origins[path] = "'derived'"
-        missing = sorted(_names_in(expr, f"derived.{path}", source) - names)
+    swept = [(path, where) for axis in axes for path, where in axis.origins.items()]
+    swept += [(path, f"'derived.{path}'") for path in cfg.derived]
+    clash = overlapping(swept)
+    if clash:
+        raise ConfigError(f"{source}: {clash}")
+    origins |= dict(swept)
+    names = {n for axis in axes for n in axis.names if n.isidentifier()}
+    derived = []
+    for path, text in cfg.derived.items():
+        expr = parse_expression(text, path, source)
+        missing = sorted(expr.names - names)
         if missing:
             raise ConfigError(f"{source}: 'derived.{path}': unknown name(s) {missing} in "
-                              f"{expr!r}; parameters are: {', '.join(sorted(names))}")
-    sweep = Sweep(cfg, base, base_from, source, cfg.name or Path(source).stem, axes)
+                              f"{shown(text)}; parameters are: {', '.join(sorted(names))}")
+        derived.append((path, expr))
+    sweep = Sweep(cfg, base, base_from, source, cfg.name or Path(source).stem, axes,
+                  tuple(derived))
     first = next(sweep.members())
     _apply_named(base, list(first.overrides), origins, source)
     sweep.member_config(first)
     return sweep
+
+
+def _check_budget(cfg: SweepCfg, max_members: int | None, source: str) -> None:
+    """Refuse a sweep of more members than the budget, from the file alone (no member,
+    no range and no sample is made before)."""
+    limit = max_members or cfg.max_members or MAX_MEMBERS
+    size = math.prod(len(p) for p in cfg.parameters)
+    if size > limit:
+        sizes = " x ".join(f"{len(p)} ({p.label})" for p in cfg.parameters)
+        raise ConfigError(
+            f"{source}: this sweep has {size:,} members ({sizes[:200]}), more than the "
+            f"budget of {limit:,}. Every member is validated before the sweep starts and "
+            "writes its own result folder; make the sweep smaller, or raise the budget with "
+            "'max_members: N' in the sweep file or `ilc-pin sweep --max-members N`")
 
 
 def _apply_named(base: dict[str, Any], pairs: list[tuple[str, Any]], origins: dict[str, str],
@@ -296,8 +360,9 @@ def _apply_named(base: dict[str, Any], pairs: list[tuple[str, Any]], origins: di
     return data
 
 
-def load_sweep(path: str | Path) -> Sweep:
-    """Read a sweep file safely and validate it and its first member; `ConfigError`."""
+def load_sweep(path: str | Path, max_members: int | None = None) -> Sweep:
+    """Read a sweep file safely and validate it and its first member; `ConfigError`.
+    max_members: raises the member budget (see `parse_sweep`)."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"sweep file not found: {path}")
@@ -305,7 +370,7 @@ def load_sweep(path: str | Path) -> Sweep:
         data = read_yaml_file(path)
     except YamlError as exc:
         raise ConfigError(f"{path}: {exc}") from None
-    return parse_sweep(data, path.resolve().parent, str(path))
+    return parse_sweep(data, path.resolve().parent, str(path), max_members)
 
 
 def _base(cfg: SweepCfg, base_dir: Path, source: str) -> tuple[dict[str, Any], Path]:
@@ -326,69 +391,6 @@ def _base(cfg: SweepCfg, base_dir: Path, source: str) -> tuple[dict[str, Any], P
     return data, path.resolve().parent
 
 
-def _points(p: ParameterCfg, base: dict[str, Any], where: str, source: str,
-            origins: dict[str, str]) -> tuple[dict[str, Any], ...]:
-    """The points of one crossed entry: dicts with columns, names, set (path, value)."""
-    if p.zip is not None:
-        parts = [_points(z, base, f"{where}.zip[{j}]", source, origins)
-                 for j, z in enumerate(p.zip)]
-        return tuple({k: _merge(pt, k) for k in ("columns", "names", "set")} | {"random": any(
-            x["random"] for x in pt)} for pt in zip(*parts))
-    if p.random is not None:
-        return _random_points(p, base, where, source, origins)
-    values = p.values if p.values is not None else p.range.values()  # type: ignore[union-attr]
-    if p.path is not None:
-        parse_path(p.path)
-        origins[p.path] = f"'{where}.path'"
-    shown = p.labels or values
-    return tuple({"columns": {p.label: s}, "names": {p.label: v},
-                  "set": [(p.path, v)] if p.path else [], "random": False}
-                 for v, s in zip(values, shown))
-
-
-def _merge(points: tuple[dict[str, Any], ...], key: str) -> Any:
-    if key == "set":
-        return [kv for pt in points for kv in pt["set"]]
-    return {k: v for pt in points for k, v in pt[key].items()}
-
-
-def _random_points(p: ParameterCfg, base: dict[str, Any], where: str, source: str,
-                   origins: dict[str, str]) -> tuple[dict[str, Any], ...]:
-    """Sample s draws every path in file order from one generator seeded by `seed`, so
-    more samples keep the first ones."""
-    paths: list[tuple[str, DistributionCfg]] = []
-    for pattern, dist in (p.random or {}).items():
-        for path in _expand_star(pattern, base, f"{where}.random", source):
-            origins[path] = f"'{where}.random'" + (f" ('{pattern}')" if "[*]" in pattern
-                                                    else "")
-            paths.append((path, dist))
-    rng = np.random.default_rng(p.seed)
-    points = []
-    for s in range(int(p.samples or 0)):
-        draws = [(path, dist.draw(rng)) for path, dist in paths]
-        points.append({"columns": {str(p.name): s} | dict(draws), "names": {str(p.name): s}
-                       | {path: v for path, v in draws}, "set": draws, "random": True})
-    return tuple(points)
-
-
-def _expand_star(pattern: str, base: dict[str, Any], where: str, source: str) -> list[str]:
-    """`plant.robot.inertia[*].scale` -> one path per entry of that list in the base."""
-    if "[*]" not in pattern:
-        return [pattern]
-    head, _, tail = pattern.partition("[*]")
-    node: Any = base
-    for part in parse_path(head):
-        node = node.get(part) if isinstance(node, dict) else (
-            node[part] if isinstance(node, list) and isinstance(part, int) and part < len(node)
-            else None)
-    if not isinstance(node, list) or not node:
-        raise ConfigError(f"{source}: '{where}': '{pattern}': '{head}' is not a list with "
-                          "entries in the base config; list the entries there (e.g. every "
-                          "link with scale 1.0) to draw a value for each")
-    return [path for i in range(len(node))
-            for path in _expand_star(f"{head}[{i}]{tail}", base, where, source)]
-
-
 def _describe_sweep_error(err: dict[str, Any]) -> str:
     loc = tuple(err["loc"])
     path = format_path(loc)
@@ -407,49 +409,3 @@ def _describe_sweep_error(err: dict[str, Any]) -> str:
         return f"'{path}' is empty: give at least one entry"
     return f"'{path}': {err['msg']}" + (
         f" (got {err['input']!r})" if not isinstance(err.get("input"), (dict, list)) else "")
-
-
-# ---- derived values: a tiny arithmetic language, no eval ---------------------------
-
-_OPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
-        ast.Div: operator.truediv, ast.Pow: operator.pow, ast.USub: operator.neg,
-        ast.UAdd: operator.pos}
-
-
-def _parse_expr(expr: str, where: str, source: str) -> ast.AST:
-    try:
-        tree = ast.parse(expr, mode="eval").body
-    except SyntaxError:
-        tree = None
-    allowed = (ast.BinOp, ast.UnaryOp, ast.Constant, ast.Name, ast.operator, ast.unaryop,
-               ast.Load)
-    if tree is None or not all(isinstance(n, allowed) for n in ast.walk(tree)) or any(
-            isinstance(n, ast.Constant) and not isinstance(n.value, (int, float))
-            for n in ast.walk(tree)):
-        raise ConfigError(f"{source}: '{where}': {expr!r} is not an arithmetic expression "
-                          "of parameter names and numbers (+ - * / **)")
-    return tree
-
-
-def _names_in(expr: str, where: str, source: str) -> set[str]:
-    return {n.id for n in ast.walk(_parse_expr(expr, where, source)) if isinstance(n, ast.Name)}
-
-
-def _evaluate(expr: str, values: dict[str, Any], where: str) -> float | int:
-    def ev(node: ast.AST) -> Any:
-        if isinstance(node, ast.Constant):
-            return node.value
-        if isinstance(node, ast.Name):
-            return values[node.id]
-        if isinstance(node, ast.UnaryOp):
-            return _OPS[type(node.op)](ev(node.operand))
-        assert isinstance(node, ast.BinOp)
-        return _OPS[type(node.op)](ev(node.left), ev(node.right))
-
-    try:
-        value = ev(_parse_expr(expr, where, "sweep"))
-        return value if isinstance(value, int) else float(value)  # int * int stays int
-    except (TypeError, ZeroDivisionError, OverflowError) as exc:
-        raise ConfigError(f"'derived.{where}': cannot evaluate {expr!r} with "
-                          f"{values}: {exc}") from None
-
