@@ -13,11 +13,14 @@ import json
 import logging
 import os
 import socket
+import stat
 import threading
 import time
 import traceback
 from pathlib import Path
 from typing import Any
+
+from .integrity import fingerprint, manifest
 
 log = logging.getLogger(__name__)
 
@@ -59,7 +62,9 @@ def _run_locked(config: dict[str, Any], out: Path, start: float) -> dict[str, An
 
         with threadpool_limits(1):  # one BLAS thread: same numbers on every backend
             summary, _ = run_config(parse_config(config), out, resume=bool(list_trials(out)))
-        row = summary_row(summary)
+        # what a re-run of the sweep checks before it calls this member done
+        row = summary_row(summary) | {"config_sha256": fingerprint(config),
+                                      "files": manifest(out)}
     except Exception as exc:  # noqa: BLE001 (a failed member is a row, not a crash)
         log.debug("member %s failed:\n%s", out, traceback.format_exc())
         row = {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
@@ -81,11 +86,24 @@ def summary_row(summary: dict[str, Any]) -> dict[str, Any]:
             "error": ""}
 
 
+#: Largest member.json read back [bytes] (a real one, with its manifest, is a few kB).
+MAX_ROW_BYTES = 4_000_000
+
+
 def read_row(folder: Path) -> dict[str, Any] | None:
-    """The row a worker wrote, or None (not run, unfinished, or unreadable)."""
+    """The row a worker wrote, or None (not run, unfinished, unreadable, not a regular
+    file or larger than MAX_ROW_BYTES)."""
     try:
-        row = json.loads((Path(folder) / MEMBER_FILE).read_text())
-    except (OSError, ValueError):
+        fd = os.open(Path(folder) / MEMBER_FILE, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError:
+        return None
+    try:
+        with os.fdopen(fd, "rb") as f:
+            info = os.fstat(f.fileno())
+            if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_ROW_BYTES:
+                return None
+            row = json.loads(f.read(MAX_ROW_BYTES))
+    except (OSError, ValueError, RecursionError):
         return None
     return row if isinstance(row, dict) else None
 

@@ -8,26 +8,36 @@ write sweep.csv and sweep.json.
 
 Only a window of 2 x workers members is in flight; rows are written by the workers into
 their folders and sweep.csv is made from those files, so the coordinator's memory does not
-grow with the number of members and a killed coordinator loses no finished member: a
-re-run skips members whose member.json says done and resumes the others.
+grow with the number of members and a killed coordinator loses no finished member.
+
+A re-run into the same folder continues the same sweep only (sweep.json must describe
+it). It skips a member whose member.json says done and whose folder is intact
+(`integrity.damage`: the same config, every file as its worker wrote it, the row agreeing
+with summary.json); it runs again from scratch a member that failed or whose folder is
+damaged (with a warning naming what was wrong; counted in sweep.json `redone`), and
+resumes a member without member.json (killed while running). A member folder that is a
+link or not a folder is never touched: that member fails, naming it.
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import logging
 import math
 import os
 import queue
 import shutil
+import stat
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
-from ..results import write_json
+from ..results import atomic_write, write_json
 from .backends import SweepError
+from .integrity import damage
 from .member import MEMBER_FILE, ROW_FIELDS, read_row, run_member
 from .spec import Member, Sweep
 
@@ -52,6 +62,8 @@ class SweepProgress:
     finished_now: int = 0  # members finished in this run (for the ETA)
     unwritten: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Rows no member.json holds (a member that could not lock its folder)."""
+    redone: dict[str, str] = field(default_factory=dict)
+    """Members whose finished folder was damaged (name -> what was wrong): run again."""
 
     @property
     def remaining(self) -> int:
@@ -174,9 +186,7 @@ def run_sweep(sweep: Sweep, out: str | Path, backend: Any,
     """Run every unfinished member of the sweep into out/members/; write sweep.csv and
     sweep.json; returns the sweep.json content."""
     out = Path(out)
-    identity = {"name": sweep.name, "source": sweep.source,
-                "sweep": sweep.cfg.model_dump(mode="json"), "base": sweep.base}
-    _claim(out, identity)
+    identity = claim_folder(sweep, out)
     progress = SweepProgress(total=sweep.size)
     for member in sweep.members():  # validate all first (streamed): bad input runs nothing
         sweep.member_config(member)
@@ -189,83 +199,168 @@ def run_sweep(sweep: Sweep, out: str | Path, backend: Any,
         run_tasks(_pending(sweep, out, progress), backend, progress, on_progress)
     finally:
         counts = write_table(sweep, out, progress.unwritten)
-        info |= counts | {"finished": time.time(), "wall_time": round(time.time() - started, 3)}
+        info |= counts | {"finished": time.time(), "wall_time": round(time.time() - started, 3),
+                          "redone": len(progress.redone)}
         info["status"] = "finished" if counts["not_run"] == 0 else "interrupted"
         write_json(out / SWEEP_FILE, info)
     return info
 
 
 def _pending(sweep: Sweep, out: Path, progress: SweepProgress) -> Iterator[Task]:
-    """Tasks for the members not done yet (a finished folder is skipped, an unfinished one
-    resumed, a failed one redone from scratch)."""
+    """Tasks for the members not done yet (an intact finished folder is skipped, an
+    unfinished one resumed, a failed or damaged one redone from scratch)."""
     for member in sweep.members():
         folder = member_folder(out, member)
+        config = sweep.member_config(member).resolved()
+        unusable = _unusable(folder)
+        if unusable:
+            progress.failed += 1
+            progress.unwritten[member.name] = {"status": "failed", "error": unusable}
+            continue
         row = read_row(folder)
         if row is not None and row.get("status") == "done":
-            progress.done += 1
-            progress.skipped += 1
-            continue
-        if row is not None:  # failed before: start it again
+            problem = damage(folder, row, config)
+            if problem is None:
+                progress.done += 1
+                progress.skipped += 1
+                continue
+            log.warning("member %s: its finished folder is damaged (%s); running it again",
+                        member.name, _cut(problem))
+            progress.redone[member.name] = _cut(problem)
+        if row is not None:  # failed or damaged: start it again
             _remove(folder)
-        config = sweep.member_config(member).resolved()
         yield Task(member.name, config, folder, member)
 
 
+def _unusable(folder: Path) -> str | None:
+    """Why a member folder must not be written into, or None (absent or a real folder)."""
+    try:
+        mode = os.lstat(folder).st_mode
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        return f"{folder} cannot be read ({exc.strerror or exc})"
+    if stat.S_ISDIR(mode):
+        return None
+    what = "a link" if stat.S_ISLNK(mode) else "not a folder"
+    return (f"{folder} is {what}, not the member's result folder; ilc_pin does not write "
+            "through it nor remove it: remove it yourself and run the sweep again")
+
+
 def _remove(folder: Path) -> None:
-    """Delete a failed member's folder, unless a process still works in it (its lock)."""
+    """Delete a failed member's files, unless a process still works in the folder (its
+    lock). Links inside are removed themselves, never followed."""
     from ..lock import folder_lock
 
     with folder_lock(folder, "sweep coordinator"):
         for child in folder.iterdir():
-            if child.name != ".lock":
-                shutil.rmtree(child) if child.is_dir() else child.unlink()
+            if child.name == ".lock":
+                continue
+            try:
+                if child.is_dir() and not child.is_symlink():
+                    shutil.rmtree(child)
+                else:
+                    child.unlink()
+            except OSError as exc:
+                raise SweepError(f"cannot clear {child} to run the member again "
+                                 f"({exc.strerror or exc}); remove it yourself and run the "
+                                 "sweep again") from None
+
+
+def claim_folder(sweep: Sweep, out: Path) -> dict[str, Any]:
+    """Check that `out` can hold this sweep: new (created here), empty, or holding this very
+    sweep (a re-run continues it); returns the identity stored in sweep.json. Any other
+    folder, or one that cannot be made (`/dev/null`, `/proc/x`), is a `SweepError`."""
+    identity = {"name": sweep.name, "source": sweep.source,
+                "sweep": {k: v for k, v in sweep.cfg.model_dump(mode="json").items()
+                          if k != "max_members"},  # a larger budget is the same sweep
+                "base": sweep.base}
+    try:
+        _claim(out, identity)
+    except OSError as exc:
+        raise SweepError(f"cannot use {_cut(str(out))} as the sweep folder "
+                         f"({exc.strerror or exc}); choose another --out folder") from None
+    return identity
 
 
 def _claim(out: Path, identity: dict[str, Any]) -> None:
     """out is new, or holds this very sweep (a re-run continues it)."""
-    import json
-
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise SweepError(f"{_cut(str(out))} is {'a link' if out.is_symlink() else 'not a folder'}"
+                         "; choose another --out folder for the sweep")
     path = out / SWEEP_FILE
-    if not path.exists():
+    if not path.exists() and not path.is_symlink():
         if out.exists() and any(out.iterdir()):
-            raise SweepError(f"{out} is not empty and holds no {SWEEP_FILE}; choose another "
-                             "--out folder for the sweep")
+            raise SweepError(f"{_cut(str(out))} is not empty and holds no {SWEEP_FILE}; "
+                             "choose another --out folder for the sweep")
         out.mkdir(parents=True, exist_ok=True)
         return
-    try:
-        stored = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise SweepError(f"cannot read {path}: {exc}; remove the folder or choose another "
-                         "--out") from None
+    stored = _read_sweep_json(path)
     changed = [k for k in ("sweep", "base") if stored.get(k) != identity[k]]
     if changed:
-        raise SweepError(f"{out} holds a different sweep (its {' and '.join(changed)} "
-                         "changed); a re-run continues only the same sweep: choose another "
-                         "--out folder")
+        raise SweepError(f"{_cut(str(out))} holds a different sweep (its "
+                         f"{' and '.join(changed)} changed); a re-run continues only the same "
+                         "sweep: choose another --out folder")
+    members = out / "members"
+    if members.is_symlink() or (members.exists() and not members.is_dir()):
+        raise SweepError(f"{_cut(str(members))} is not a folder (or is a link); it must hold "
+                         "the members' result folders: move it away, or choose another --out")
+
+
+#: Largest sweep.json read back [bytes] (it holds the sweep file and its base config).
+MAX_SWEEP_JSON = 64_000_000
+
+
+def _read_sweep_json(path: Path) -> dict[str, Any]:
+    fix = "remove the folder or choose another --out"
+    try:
+        if path.is_symlink() or not path.is_file():
+            raise ValueError("it is not a regular file")
+        if path.stat().st_size > MAX_SWEEP_JSON:
+            raise ValueError(f"it is larger than {MAX_SWEEP_JSON / 1e6:.0f} MB")
+        stored = json.loads(path.read_text())
+    except (OSError, ValueError, RecursionError) as exc:
+        raise SweepError(f"cannot read {_cut(str(path))}: {_cut(str(exc))}; {fix}") from None
+    if not isinstance(stored, dict) or not isinstance(stored.get("sweep"), dict):
+        what = ("a JSON object without its 'sweep' entry" if isinstance(stored, dict)
+                else f"a JSON {type(stored).__name__}")
+        raise SweepError(f"{_cut(str(path))} is not a sweep.json written by `ilc-pin sweep` "
+                         f"(it holds {what}); {fix}")
+    return stored
+
+
+def _cut(text: str, limit: int = 200) -> str:
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def write_table(sweep: Sweep, out: Path,
                 unwritten: dict[str, dict[str, Any]] | None = None) -> dict[str, int]:
-    """Write sweep.csv from the members' folders (streamed, in member order) and the rows
-    of `unwritten` members; returns the counts."""
+    """Write sweep.csv from the members' folders (streamed, in member order, through a
+    temporary file renamed over it) and the rows of `unwritten` members; returns the
+    counts. A folder that cannot be written is a `ResultsError`."""
     counts = {"done": 0, "failed": 0, "converged": 0, "not_run": 0}
-    columns = ["member", *sweep.columns, *ROW_FIELDS]
-    tmp = out / f".{TABLE_FILE}.tmp"
-    with tmp.open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(columns)
-        for member in sweep.members():
-            row = (read_row(member_folder(out, member)) or (unwritten or {}).get(member.name)
-                   or {"status": "not_run"})
-            status = str(row.get("status"))
-            counts[status if status in counts else "not_run"] += 1
-            counts["converged"] += bool(row.get("converged"))
-            writer.writerow([member.name, *(_cell(member.columns[c]) for c in sweep.columns),
-                             *(_cell(row.get(k)) for k in ROW_FIELDS)])
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, out / TABLE_FILE)
+
+    def write(f: Any) -> None:
+        text = io.TextIOWrapper(f, encoding="utf-8", newline="")
+        _write_rows(sweep, out, text, counts, unwritten or {})
+        text.flush()
+        text.detach()  # atomic_write closes f itself
+    atomic_write(out / TABLE_FILE, write, ".csv")
     return counts
+
+
+def _write_rows(sweep: Sweep, out: Path, f: Any, counts: dict[str, int],
+                unwritten: dict[str, dict[str, Any]]) -> None:
+    writer = csv.writer(f)
+    writer.writerow(["member", *sweep.columns, *ROW_FIELDS])
+    for member in sweep.members():
+        row = (unwritten.get(member.name) or read_row(member_folder(out, member))
+               or {"status": "not_run"})
+        status = str(row.get("status"))
+        counts[status if status in counts else "not_run"] += 1
+        counts["converged"] += bool(row.get("converged"))
+        writer.writerow([member.name, *(_cell(member.columns[c]) for c in sweep.columns),
+                         *(_cell(row.get(k)) for k in ROW_FIELDS)])
 
 
 def _cell(value: Any) -> Any:
