@@ -378,6 +378,23 @@ def test_an_unreachable_scheduler_is_a_clear_error_within_seconds(tmp_path) -> N
     assert "dask scheduler" in result.stderr and not (tmp_path / "out").exists()
 
 
+#: A coordinator that stops taking results after the second finished member (it blocks
+#: in the progress hook, so it submits nothing more) and says so in a file: the test kills
+#: it then, whatever the members' speed. The window is 2 x 2 workers: when it blocks, at
+#: most 3 members are in flight and m0005 was never submitted.
+HOLDING_COORDINATOR = """
+import sys, time
+from pathlib import Path
+from ilc_pin.sweep import load_sweep, make_backend, run_sweep
+sweep_file, out, kind, marker = sys.argv[1:]
+def hold_after_two(p):
+    if p.last is not None and p.finished_now == 2:
+        Path(marker).write_text(str(p.finished_now))
+        time.sleep(3600)  # the test kills this process here
+run_sweep(load_sweep(sweep_file), out, make_backend(kind, 2), on_progress=hold_after_two)
+"""
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("backend", ["processes", "dask"])
 def test_a_killed_coordinator_loses_no_finished_member(tmp_path, backend) -> None:
@@ -385,29 +402,32 @@ def test_a_killed_coordinator_loses_no_finished_member(tmp_path, backend) -> Non
         pytest.importorskip("distributed")
     data = sweep_data(set={"stop.max_iterations": 10, "stop.tolerance": 1e-12},
                       parameters=[{"path": "feedback.Kp", "values": [10.0 + i for i in range(6)]}])
-    cmd = [sys.executable, "-m", "ilc_pin", "sweep", str(write(tmp_path, data)), "--out",
-           str(tmp_path / "out"), "--workers", "2", "--backend", backend]
-    coordinator = subprocess.Popen(cmd, env=ENV, stdout=subprocess.DEVNULL,
-                                   stderr=subprocess.DEVNULL)
-    members = tmp_path / "out" / "members"
+    path, out, marker = write(tmp_path, data), tmp_path / "out", tmp_path / "holding"
+    coordinator = subprocess.Popen([sys.executable, "-c", HOLDING_COORDINATOR, str(path),
+                                    str(out), backend, str(marker)], env=ENV,
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    members = out / "members"
     try:
         deadline = time.time() + 120
-        while len(list(members.glob("*/member.json"))) < 2:
+        while not marker.exists():
             assert time.time() < deadline and coordinator.poll() is None
             time.sleep(0.05)
     finally:
         coordinator.send_signal(signal.SIGKILL)
         coordinator.wait(10)
-    finished = {p.parent.name: p.read_text() for p in members.glob("*/member.json")}
-    assert 2 <= len(finished) < 6
     time.sleep(1.5)  # the workers notice their coordinator is gone and stop
+    finished = {p.parent.name: p.read_text() for p in members.glob("*/member.json")}
+    assert 2 <= len(finished) <= 5 and "m0005" not in finished
+    cmd = [sys.executable, "-m", "ilc_pin", "sweep", str(path), "--out", str(out),
+           "--workers", "2", "--backend", backend]
     again = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
-    table = rows(tmp_path / "out")
+    table = rows(out)
     assert [r["status"] for r in table] == ["done"] * 6
     for name, text in finished.items():  # kept, not run again
         assert (members / name / "member.json").read_text() == text
     assert all(r["iterations"] == "10" for r in table)
+    assert "damaged" not in again.stderr
 
 
 @pytest.mark.slow

@@ -16,8 +16,19 @@ EPILOG = """examples:
   ilc-pin sweep SWEEP.yaml --scheduler tcp://10.0.0.5:8786        an existing cluster
   ilc-pin plot runs/ex2a_gain_grid                                heatmap and J curves
 
-A re-run into the same --out skips finished members and resumes unfinished ones.
+A re-run into the same --out skips finished members whose folders are intact, runs
+damaged and failed ones again and resumes unfinished ones.
+
+exit codes:
+  0    every member ran (converged or not)
+  1    some members failed (their errors are in sweep.csv), the others ran
+  2    bad input: the sweep file, --out or a sweep folder of another sweep; nothing ran
+  4    every member failed
+  130  interrupted (Ctrl-C): every finished member is kept; run the command again
 """
+
+#: `ilc-pin sweep` exit codes (2 is every command's bad-input code).
+ALL_RAN, SOME_FAILED, ALL_FAILED = 0, 1, 4
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,16 +44,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="use the Dask cluster at this address, e.g. tcp://HOST:8786")
     p.add_argument("--backend", choices=("auto", "dask", "processes"), default="auto",
                    help="auto (default): Dask if installed, else local processes")
+    p.add_argument("--max-members", type=int, metavar="N",
+                   help="run a sweep of up to N members (default: the file's max_members, "
+                   "else 10000)")
     p.add_argument("--quiet", action="store_true", help="print only the final lines")
     p.set_defaults(func=cmd_sweep)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from ..sweep import load_sweep, make_backend, run_sweep
+    from ..sweep import SweepError, load_sweep, make_backend, run_sweep
     from ..sweep.report import load_sweep_result, report_lines
+    from ..sweep.runner import claim_folder
 
-    sweep = load_sweep(args.sweep)
+    if args.max_members is not None and args.max_members < 1:
+        raise SweepError(f"--max-members {args.max_members}: need at least 1")
+    sweep = load_sweep(args.sweep, args.max_members)
     out = Path(args.out) if args.out else Path("runs") / sweep.name
+    claim_folder(sweep, out)  # a bad --out is refused before any worker starts
     start = time.perf_counter()
     backend = make_backend(args.backend, args.workers, args.scheduler)
     show = Display(sys.stdout.isatty(), args.quiet, sweep.short_columns)
@@ -60,10 +78,20 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     show.close()
     for line in report_lines(load_sweep_result(out)):
         print(line)
+    if info.get("redone"):
+        print(f"{info['redone']} finished member(s) had a damaged folder and ran again "
+              "(see the warnings above)")
     print(f"{info['done']} done ({info['converged']} converged), {info['failed']} failed "
           f"of {sweep.size} in {time.perf_counter() - start:.1f} s; table in "
           f"{out / 'sweep.csv'}")
-    return 0
+    return exit_code(info)
+
+
+def exit_code(info: dict) -> int:
+    """ALL_FAILED if no member ran, SOME_FAILED if some failed, else ALL_RAN."""
+    if info["failed"] and not info["done"]:
+        return ALL_FAILED
+    return SOME_FAILED if info["failed"] else ALL_RAN
 
 
 class Display:
