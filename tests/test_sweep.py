@@ -4,6 +4,7 @@ rows; a failing member does not stop the sweep; a killed coordinator loses nothi
 
 from __future__ import annotations
 
+import ast
 import csv
 import json
 import os
@@ -146,6 +147,208 @@ def test_bad_sweeps_are_config_errors_naming_the_field(tmp_path, changes, expect
         for m in sweep.members():
             sweep.member_config(m)
     assert expected in str(info.value)
+
+
+# ---- derived expressions: bounded in size and in every value ------------------------
+
+def derived_sweep(tmp_path, expr: str, a=(3.0, -4.5), b=(2, 7)):
+    return grid(tmp_path, parameters=[{"name": "a", "values": list(a)},
+                                      {"name": "b", "values": list(b)}],
+                derived={"stop.tolerance": expr})
+
+
+@pytest.mark.parametrize("expr, oracle", [
+    ("a % b", lambda a, b: a % b), ("a // b", lambda a, b: a // b),
+    ("b // 2 * 3 - -a", lambda a, b: b // 2 * 3 - -a), ("2 ** b / a", lambda a, b: 2 ** b / a),
+    ("+a * (b - 1.5) ** 2", lambda a, b: +a * (b - 1.5) ** 2), ("b ** -1", lambda a, b: b ** -1)])
+def test_every_operator_of_a_derived_value_computes_as_python_does(tmp_path, expr,
+                                                                   oracle) -> None:
+    sweep = derived_sweep(tmp_path, expr)
+    for m in sweep.members():
+        a, b = m.columns["a"], m.columns["b"]
+        assert m.columns["stop.tolerance"] == oracle(a, b)
+        assert dict(m.overrides)["stop.tolerance"] == oracle(a, b)
+
+
+@pytest.mark.parametrize("expr, expected", [
+    ("a @ b", "the operator @ is not supported"), ("~b", "the operator ~ is not supported"),
+    ("a << b", "the operator << is not supported"), ("a if b else 1", "not an arithmetic"),
+    ("a < b", "not an arithmetic"), ("f(a)", "not an arithmetic"), ("'x' * b", "is not a number"),
+    ("True * a", "True is not a number"), ("a +", "not an arithmetic expression"),
+    ("9 ** 9 ** 9", "9 ** 387420489 is about 10^3.7e+08, beyond 1e+300"),
+    ("2 ** 10 ** 8", "2 ** 100000000 is about 10^3.01e+07, beyond 1e+300"),
+    ("(a * 1e200) * 1e200", "a value is not finite (inf)"),
+    ("10 ** 200 * 10 ** 200", "a value beyond +-1e+300 (about 10^400)"),
+    ("(-a - 5) ** 0.5", "the result is a complex number"), ("a / (b - b)", "division by zero"),
+    ("a % (b - b)", "division by zero"), ("0 ** -1", "zero to a negative power"),
+    ("+".join(["a"] * 20_000), "39999 characters, more than 500"),
+    ("-" * 10_000 + "a", "10001 characters, more than 500"),
+    ("+".join(["a"] * 130), "518 syntax nodes, more than 500"),
+    ("-" * 120 + "a", "nested more than 100 levels")])
+def test_a_derived_expression_beyond_its_limits_is_refused_naming_it(tmp_path, expr,
+                                                                     expected) -> None:
+    with pytest.raises(ConfigError) as info:
+        list(derived_sweep(tmp_path, expr).members())
+    message = str(info.value)
+    assert "'derived.stop.tolerance'" in message and repr(expr[:77])[:-1] in message
+    assert "\n" not in message and len(message) < 600
+    if expected:
+        assert expected in message
+
+
+def test_the_limits_of_a_derived_expression_are_inclusive(tmp_path) -> None:
+    from ilc_pin.sweep.expression import MAX_DEPTH, MAX_LENGTH, MAX_NODES, parse_expression
+
+    at_length = "a+" + " " * (MAX_LENGTH - 3) + "b"
+    assert len(at_length) == MAX_LENGTH and derived_sweep(tmp_path, at_length).size == 4
+    with pytest.raises(ConfigError, match=f"{MAX_LENGTH + 1} characters"):
+        derived_sweep(tmp_path, at_length + " ")
+    deep = "-" * (MAX_DEPTH - 2) + "+a"  # MAX_DEPTH levels: the signs and the name
+    assert [m.columns["stop.tolerance"] for m in derived_sweep(
+        tmp_path, deep, a=(3.0,)).members()] == [3.0, 3.0]
+    with pytest.raises(ConfigError, match="nested more than"):
+        derived_sweep(tmp_path, "-" + deep)
+    parentheses = "(" * 60 + "a" + ")" * 60 + " * b"  # add no depth
+    assert [m.columns["stop.tolerance"] for m in derived_sweep(
+        tmp_path, parentheses, a=(3.0,)).members()] == [6.0, 21.0]
+    sums = "+".join(["1"] * 50)  # 50 constants, 49 BinOps and their 49 Add nodes: 148
+    assert len(list(ast.walk(parse_expression(sums, "x", "s").tree))) == 148
+    chain = "+".join(["b"] * MAX_DEPTH)  # each term one level; 398 nodes
+    assert [m.columns["stop.tolerance"] for m in derived_sweep(
+        tmp_path, chain, a=(3.0,)).members()] == [2 * MAX_DEPTH, 7 * MAX_DEPTH]
+    with pytest.raises(ConfigError, match="each term of a chain"):
+        derived_sweep(tmp_path, chain + "+b")
+    wide = "+".join(["(b*b)"] * 63)  # 63 * 6 + 62 * 2 = 502 nodes, 64 levels
+    with pytest.raises(ConfigError, match=f"502 syntax nodes, more than {MAX_NODES}"):
+        derived_sweep(tmp_path, wide)
+    assert derived_sweep(tmp_path, "+".join(["(b*b)"] * 62), a=(3.0,)).size == 2
+
+
+def test_a_derived_value_of_a_parameter_that_is_not_a_number_is_refused(tmp_path) -> None:
+    with pytest.raises(ConfigError, match=r"parameter 'a' is \[1.0, 2.0\], not a number"):
+        list(derived_sweep(tmp_path, "a * 3", a=([1.0, 2.0],)).members())
+
+
+# ---- sizes and distributions -------------------------------------------------------
+
+@pytest.mark.parametrize("parameter, members", [
+    ({"path": "feedback.Kp", "range": {"start": 1, "stop": 2, "num": 10**9}}, "1,000,000,000"),
+    ({"name": "p", "samples": 10**7, "random": {"stop.tolerance": {"uniform": [0, 1]}}},
+     "10,000,000")])
+def test_a_sweep_beyond_the_member_budget_is_refused_before_any_member_is_made(
+        tmp_path, parameter, members) -> None:
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        with pytest.raises(ConfigError) as info:
+            grid(tmp_path, parameters=[parameter])
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert f"this sweep has {members} members" in str(info.value)
+    assert "budget of 10,000" in str(info.value) and "--max-members" in str(info.value)
+    assert peak < 20e6  # nothing of the size of the sweep was made
+
+
+def test_the_budget_counts_members_exactly_and_a_key_or_a_flag_raises_it(tmp_path) -> None:
+    from ilc_pin.sweep.spec import MAX_MEMBERS
+
+    def sized(n, **changes):
+        return grid(tmp_path, parameters=[{"name": "x", "values": [0.0] * 10},
+                                          {"name": "y", "values": [0.0] * (n // 10)}], **changes)
+    assert sized(MAX_MEMBERS).size == MAX_MEMBERS == 10_000
+    with pytest.raises(ConfigError, match="has 10,010 members"):
+        sized(MAX_MEMBERS + 10)
+    assert sized(20_000, max_members=20_000).size == 20_000
+    with pytest.raises(ConfigError, match="budget of 19,990"):
+        sized(20_000, max_members=19_990)
+    data = sweep_data(parameters=[{"name": "x", "values": [0.0] * 10_010}])
+    assert parse_sweep(data, tmp_path, "s.yaml", max_members=10_010).size == 10_010
+
+
+def test_members_are_made_lazily_so_a_huge_sweep_holds_no_list_of_them(tmp_path) -> None:
+    import itertools
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        sweep = grid(tmp_path, max_members=10**14, parameters=[
+            {"path": "feedback.Kp", "range": {"start": 1, "stop": 2, "num": 10**6}},
+            {"name": "p", "samples": 10**8, "seed": 3,
+             "random": {"stop.tolerance": {"uniform": [0, 1]}}}])
+        first = list(itertools.islice(sweep.members(), 3))
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert sweep.size == 10**14 and peak < 30e6  # the range's 10^6 values: 8 MB
+    small = grid(tmp_path, parameters=[{"path": "feedback.Kp", "values": [1.0]}, {
+        "name": "p", "samples": 3, "seed": 3, "random": {"stop.tolerance": {"uniform": [0, 1]}}}])
+    assert [m.columns["stop.tolerance"] for m in first] == [
+        m.columns["stop.tolerance"] for m in small.members()]  # the same seeded draws
+
+
+@pytest.mark.parametrize("distribution, expected", [
+    ({"uniform": [-1e308, 1e308]}, "uniform: expected two finite numbers within"),
+    ({"loguniform": [1e-300, 1e308]}, None), ({"uniform": [0, ".inf"]}, "finite"),
+    ({"integers": [0, 2**63]}, "is too large"),  # the reader's bound, as for a config
+    ({"integers": [-2**63 - 1, 0]}, "is too large"),
+    ({"normal": [0.0, 1e308]}, "'stop.tolerance', sample "),
+])
+def test_distributions_that_numpy_cannot_draw_finitely_are_refused(tmp_path, distribution,
+                                                                   expected) -> None:
+    dist = {k: [float("inf") if v == ".inf" else v for v in vals]
+            for k, vals in distribution.items()}
+    parameter = {"name": "p", "samples": 50, "random": {"stop.tolerance": dist}}
+    if expected is None:
+        values = [m.columns["stop.tolerance"] for m in grid(tmp_path, parameters=[
+            parameter]).members()]
+        assert all(1e-300 <= v <= 1e308 for v in values)
+        return
+    with pytest.raises(ConfigError, match=expected.replace("(", r"\(")):
+        list(grid(tmp_path, parameters=[parameter]).members())
+
+
+def test_a_range_of_huge_or_non_finite_bounds_is_refused(tmp_path) -> None:
+    with pytest.raises(ConfigError, match="finite numbers"):
+        grid(tmp_path, parameters=[{"path": "feedback.Kp", "range": {
+            "start": -1e308, "stop": 1e308, "num": 3}}])
+    with pytest.raises(ConfigError, match="finite"):
+        grid(tmp_path, parameters=[{"path": "feedback.Kp", "range": {
+            "start": float("nan"), "stop": 1.0, "num": 3}}])
+
+
+@pytest.mark.parametrize("changes, expected", [
+    ({"parameters": [{"path": "feedback.Kp", "values": [1.0]},
+                     {"path": "feedback.Kp", "values": [2.0, 3.0]}]},
+     "'parameters[0].path' and 'parameters[1].path' both set 'feedback.Kp'"),
+    ({"parameters": [{"zip": [{"path": "feedback.Kp", "values": [1.0]},
+                              {"path": "feedback.Kp", "values": [2.0]}]}]},
+     "'parameters[0].zip[0].path' and 'parameters[0].zip[1].path' both set 'feedback.Kp'"),
+    ({"parameters": [{"path": "feedback", "values": [{"Kp": 1.0}]},
+                     {"path": "feedback.Kp", "values": [2.0]}]},
+     "'parameters[0].path' and 'parameters[1].path' overlap: 'feedback' and 'feedback.Kp'"),
+    ({"parameters": [{"path": "feedback.Kp", "values": [2.0]},
+                     {"path": "feedback", "values": [{"Kp": 1.0}]}]},
+     "'parameters[0].path' and 'parameters[1].path' overlap: 'feedback.Kp' and 'feedback'"),
+    ({"parameters": [{"name": "p", "samples": 2, "random": {
+        "conditions.seed": {"integers": [0, 9]}}}, {"path": "conditions.seed", "values": [1]}]},
+     "'parameters[0].random' and 'parameters[1].path' both set 'conditions.seed'"),
+    ({"parameters": [{"path": "feedback.Kp", "values": [1.0]}, {"name": "k", "values": [2.0]}],
+      "derived": {"feedback.Kp": "2 * k"}},
+     "'parameters[0].path' and 'derived.feedback.Kp' both set 'feedback.Kp'"),
+])
+def test_two_parameters_setting_the_same_config_value_are_refused_at_load(
+        tmp_path, changes, expected) -> None:
+    with pytest.raises(ConfigError) as info:
+        grid(tmp_path, **changes)
+    assert expected in str(info.value) and "zip" in str(info.value)
+
+
+def test_set_and_a_parameter_of_the_same_path_are_fine_the_parameter_wins(tmp_path) -> None:
+    sweep = grid(tmp_path, set={"feedback.Kp": 5.0},
+                 parameters=[{"path": "feedback.Kp", "values": [1.0, 2.0]}])
+    assert [sweep.member_config(m).feedback.Kp for m in sweep.members()] == [1.0, 2.0]
 
 
 # ---- running ----------------------------------------------------------------------

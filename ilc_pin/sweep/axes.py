@@ -33,14 +33,14 @@ class Point:
 class Axis:
     """A crossed entry: its length, its columns and a fresh iterator over its points.
 
-    origins: each config path it sets -> how errors name where it came from."""
+    origins: (config path, how errors name where it came from) of each value it sets."""
 
     size: int
     columns: tuple[str, ...]
     names: tuple[str, ...]
     random: bool
     make: Callable[[], Iterator[Point]] = field(repr=False)
-    origins: dict[str, str] = field(default_factory=dict)
+    origins: tuple[tuple[str, str], ...] = ()
 
     def __len__(self) -> int:
         return self.size
@@ -82,7 +82,7 @@ def make_axis(p: ParameterCfg, base: dict[str, Any], where: str, source: str) ->
             yield Point({label: shown[i] if shown else v}, {label: v},
                         ((path, v),) if path else ())
     return Axis(len(values), (label,), (label,), False, points,
-                {path: f"'{where}.path'"} if path else {})
+                ((path, f"'{where}.path'"),) if path else ())
 
 
 def _zip_axis(parts: list[Axis]) -> Axis:
@@ -93,18 +93,18 @@ def _zip_axis(parts: list[Axis]) -> Axis:
                         tuple(kv for pt in pts for kv in pt.set))
     return Axis(parts[0].size, tuple(c for a in parts for c in a.columns),
                 tuple(n for a in parts for n in a.names), any(a.random for a in parts),
-                points, {k: v for a in parts for k, v in a.origins.items()})
+                points, tuple(o for a in parts for o in a.origins))
 
 
 def _random_axis(p: ParameterCfg, base: dict[str, Any], where: str, source: str) -> Axis:
     """Sample s draws every path in file order from one generator seeded by `seed`, so
     more samples keep the first ones."""
     paths: list[tuple[str, DistributionCfg]] = []
-    origins: dict[str, str] = {}
+    origins: list[tuple[str, str]] = []
     for pattern, dist in (p.random or {}).items():
         for path in _expand_star(pattern, base, f"{where}.random", source):
-            origins[path] = f"'{where}.random'" + (f" ('{pattern}')" if "[*]" in pattern
-                                                    else "")
+            origins.append((path, f"'{where}.random'" + (f" ('{pattern}')" if "[*]" in pattern
+                                                          else "")))
             paths.append((path, dist))
     name, samples, seed = str(p.name), int(p.samples or 0), p.seed
 
@@ -121,7 +121,7 @@ def _random_axis(p: ParameterCfg, base: dict[str, Any], where: str, source: str)
             draws = tuple((path, draw(dist, rng, path, s)) for path, dist in paths)
             yield Point({name: s} | dict(draws), {name: s} | dict(draws), draws)
     names = (name, *(path for path, _ in paths))
-    return Axis(samples, names, names, True, points, origins)
+    return Axis(samples, names, names, True, points, tuple(origins))
 
 
 def _expand_star(pattern: str, base: dict[str, Any], where: str, source: str) -> list[str]:

@@ -5,7 +5,8 @@
 
 Operators: + - * / // % ** and unary + -; operands: numbers and parameter names whose
 values are numbers. Limits (each refusal is a `ConfigError` naming the expression):
-MAX_LENGTH characters, MAX_NODES syntax-tree nodes, MAX_DEPTH levels of nesting, and
+MAX_LENGTH characters, MAX_NODES syntax-tree nodes (a name or a number is 2 or 1, an
+operator 2), MAX_DEPTH levels of nesting (each term of a chain `a + b + c` is one), and
 every intermediate value finite with magnitude at most MAX_MAGNITUDE (a power is checked
 before it is computed, so `9 ** 9 ** 9` is refused at once instead of running for hours).
 """
@@ -21,8 +22,8 @@ from typing import Any, Callable
 from ..errors import ConfigError
 
 MAX_LENGTH = 500
-MAX_NODES = 200
-MAX_DEPTH = 32
+MAX_NODES = 500
+MAX_DEPTH = 100
 MAX_MAGNITUDE = 1e300
 
 _BINARY: dict[type, Callable[[Any, Any], Any]] = {
@@ -33,7 +34,8 @@ _UNARY: dict[type, Callable[[Any], Any]] = {ast.USub: operator.neg, ast.UAdd: op
 _SYMBOL = {ast.MatMult: "@", ast.BitAnd: "&", ast.BitOr: "|", ast.BitXor: "^",
            ast.LShift: "<<", ast.RShift: ">>", ast.Invert: "~", ast.Not: "not"}
 _HOW = ("use + - * / // % ** on numbers and parameter names, e.g. \"2 * Lv\"; at most "
-        f"{MAX_LENGTH} characters, {MAX_NODES} terms and {MAX_DEPTH} levels of nesting")
+        f"{MAX_LENGTH} characters, {MAX_NODES} syntax nodes and {MAX_DEPTH} levels of "
+        "nesting")
 
 
 def shown(expr: str, limit: int = 80) -> str:
@@ -96,8 +98,8 @@ class Expression:
             raise self.fail(f"a value is not finite ({value}); keep every step within "
                             f"+-{MAX_MAGNITUDE:g}")
         if abs(value) > MAX_MAGNITUDE:
-            raise self.fail(f"a value beyond +-{MAX_MAGNITUDE:g} ({float(value):.3g}); keep "
-                            "every step within that bound")
+            raise self.fail(f"a value beyond +-{MAX_MAGNITUDE:g} (about "
+                            f"10^{math.log10(abs(value)):.3g}); keep every step within it")
         return value
 
     def _check_power(self, base: int | float, exponent: int | float) -> None:
@@ -136,7 +138,8 @@ def parse_expression(text: str, where: str, source: str) -> Expression:
     if len(nodes) > MAX_NODES:
         raise fail(f"{len(nodes)} syntax nodes, more than {MAX_NODES}")
     if _depth(tree) > MAX_DEPTH:
-        raise fail(f"nested more than {MAX_DEPTH} levels deep")
+        raise fail(f"nested more than {MAX_DEPTH} levels deep (each term of a chain of + "
+                   "or * is one level)")
     for node in nodes:
         op = getattr(node, "op", None)
         if type(op) in _SYMBOL:

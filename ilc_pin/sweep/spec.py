@@ -311,7 +311,7 @@ def parse_sweep(data: Any, base_dir: Path, source: str = "sweep",
     with_set = _apply_named(base, list(cfg.set.items()), origins, source)
     axes = tuple(make_axis(p, with_set, f"parameters[{i}]", source)
                  for i, p in enumerate(cfg.parameters))
-    swept = [(path, where) for axis in axes for path, where in axis.origins.items()]
+    swept = [origin for axis in axes for origin in axis.origins]
     swept += [(path, f"'derived.{path}'") for path in cfg.derived]
     clash = overlapping(swept)
     if clash:
