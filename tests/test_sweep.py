@@ -8,6 +8,7 @@ import ast
 import csv
 import json
 import os
+import shutil
 import signal
 import socket
 import statistics
@@ -22,7 +23,7 @@ import yaml
 from conftest import PAPER, ROOT
 from ilc_pin import ConfigError, load_run
 from ilc_pin.sweep import Task, load_sweep, make_backend, parse_sweep, run_sweep
-from ilc_pin.sweep.backends import SweepError
+from ilc_pin.sweep.backends import InlineBackend, SweepError
 from ilc_pin.sweep.runner import SweepProgress, run_tasks
 
 BASE = str(PAPER / "ex1b_law2b.yaml")
@@ -445,6 +446,187 @@ def test_tasks_are_submitted_in_a_bounded_window(tmp_path) -> None:
     finally:
         counting.inner.close()
     assert progress.done == 7 and counting.most <= 2
+
+
+# ---- a re-run checks the folder it continues ---------------------------------------
+
+@pytest.fixture
+def finished_inline(tmp_path):
+    """A 2-member sweep run in this process (real runs), and a copy to damage."""
+    sweep = grid(tmp_path, parameters=[{"path": "feedback.Kp", "values": [10.0, 20.0]}])
+    run_sweep(sweep, tmp_path / "ref", InlineBackend())
+    shutil.copytree(tmp_path / "ref", tmp_path / "out", symlinks=True)
+    return sweep, tmp_path / "out"
+
+
+def tree(folder: Path) -> dict[str, bytes | str]:
+    """Every file's bytes (a link: its target) under folder, by relative path."""
+    return {str(p.relative_to(folder)): (f"-> {os.readlink(p)}" if p.is_symlink() else
+                                         p.read_bytes())
+            for p in sorted(folder.rglob("*")) if p.is_symlink() or p.is_file()}
+
+
+def flip_a_byte(path: Path) -> None:
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+def edit_json(path: Path, **changes) -> None:
+    path.write_text(json.dumps(json.loads(path.read_text()) | changes))
+
+
+M1 = Path("members/m0001")
+DAMAGES = {
+    "a trial deleted": (lambda o: (o / M1 / "trials/trial_0002.npz").unlink(),
+                        "trials/trial_0002.npz is missing"),
+    "a trial truncated": (lambda o: (o / M1 / "trials/trial_0001.npz").write_bytes(
+        (o / M1 / "trials/trial_0001.npz").read_bytes()[:200]),
+        "trials/trial_0001.npz changed since the member finished"),
+    "a trial's byte changed": (lambda o: flip_a_byte(o / M1 / "trials/trial_0003.npz"),
+                               "trials/trial_0003.npz changed"),
+    "a trial added": (lambda o: shutil.copy(o / M1 / "trials/trial_0003.npz",
+                                            o / M1 / "trials/trial_0004.npz"),
+                      "trials/trial_0004.npz was added"),
+    "the config edited": (lambda o: (o / M1 / "config.yaml").write_text(
+        (o / M1 / "config.yaml").read_text().replace("Kp: 20.0", "Kp: 25.0")),
+        "config.yaml changed since the member finished"),
+    "the summary deleted": (lambda o: (o / M1 / "summary.json").unlink(),
+                            "summary.json is missing"),
+    "the row disagreeing with the summary": (
+        lambda o: edit_json(o / M1 / "member.json", final_J=0.5),
+        "member.json gives final_J = 0.5, its summary.json"),
+    "another config's hash": (lambda o: edit_json(o / M1 / "member.json", config_sha256="0" * 64),
+                              "it ran another config than this sweep now gives it"),
+    "the trials a link": (lambda o: (shutil.rmtree(o / M1 / "trials"), (o / M1 / "trials")
+                                     .symlink_to(o.parent / "ref" / M1 / "trials")),
+                          "trials/trial_0000.npz is missing"),
+    "a manifest-less row and a truncated trial": (
+        lambda o: (edit_json(o / M1 / "member.json", files=None),
+                   (o / M1 / "trials/trial_0001.npz").write_bytes(b"PK")),
+        "trial_0001.npz"),
+}
+
+
+@pytest.mark.parametrize("what", DAMAGES)
+def test_a_rerun_runs_again_a_finished_member_whose_folder_is_damaged(
+        finished_inline, what, caplog) -> None:
+    from ilc_pin.sweep.integrity import damage
+
+    sweep, out = finished_inline
+    ref = out.parent / "ref"
+    before = tree(ref)
+    kept = (out / "members/m0000/member.json").stat().st_mtime_ns
+    mutate, expected = DAMAGES[what]
+    mutate(out)
+    with caplog.at_level("WARNING", logger="ilc_pin.sweep.runner"):
+        info = run_sweep(sweep, out, InlineBackend())
+    assert (info["done"], info["failed"], info["redone"]) == (2, 0, 1)
+    (warning,) = [r.getMessage() for r in caplog.records]
+    assert warning.startswith("member m0001: its finished folder is damaged (") and (
+        expected in warning), warning
+    assert (out / "members/m0000/member.json").stat().st_mtime_ns == kept  # not run again
+    redone, fresh = load_run(out / M1), load_run(ref / M1)
+    assert list(redone.J) == list(fresh.J) and redone.config == fresh.config
+    members = list(sweep.members())
+    row = json.loads((out / M1 / "member.json").read_text())
+    assert damage(out / M1, row, sweep.member_config(members[1]).resolved()) is None
+    assert tree(ref) == before  # the folder a link pointed to is untouched
+    assert results(out) == results(ref)
+
+
+def test_a_row_without_a_manifest_is_checked_by_reading_the_whole_folder(
+        finished_inline) -> None:
+    from ilc_pin.sweep.integrity import damage
+
+    sweep, out = finished_inline
+    config = sweep.member_config(list(sweep.members())[1]).resolved()
+    row = json.loads((out / M1 / "member.json").read_text())
+    del row["files"], row["config_sha256"]  # as written before the manifest existed
+    assert damage(out / M1, row, config) is None
+    (out / M1 / "trials/trial_0002.npz").write_bytes(b"not a trial")
+    assert "trial_0002.npz" in damage(out / M1, row, config)
+    (out / M1 / "trials/trial_0002.npz").unlink()
+    assert "trial_0003.npz" in damage(out / M1, row, config)  # after a gap
+
+
+@pytest.mark.parametrize("content, expected", [
+    ("[]", "it holds a JSON list"), ("{}", "a JSON object without its 'sweep' entry"),
+    ("{\"sweep\": 3}", "without its 'sweep' entry"), ("{not json", "cannot read"),
+    ("[" * 100_000 + "]" * 100_000, "cannot read"), (None, "it is not a regular file")])
+def test_a_damaged_sweep_json_is_a_clear_error_and_the_folder_stays_as_it_was(
+        finished_inline, capsys, content, expected) -> None:
+    from ilc_pin.cli import main
+
+    sweep, out = finished_inline
+    if content is None:
+        (out / "sweep.json").unlink()
+        (out / "sweep.json").mkdir()
+    else:
+        (out / "sweep.json").write_text(content)
+    before = tree(out)
+    path = write(out.parent, sweep_data(parameters=[{"path": "feedback.Kp",
+                                                     "values": [10.0, 20.0]}]))
+    assert main(["sweep", str(path), "--out", str(out), "--backend", "processes"]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and "Traceback" not in err and len(err.splitlines()) == 1
+    assert tree(out) == before
+
+
+@pytest.mark.parametrize("out, expected", [
+    ("/dev/null", "/dev/null is not a folder"),
+    ("/dev/null/x", "cannot use /dev/null/x as the sweep folder (Not a directory)"),
+    ("/proc/x", "cannot use /proc/x as the sweep folder ("),
+    ("FILE", "is not a folder"), ("LINK", "is a link"),
+    ("x" * 5000, "cannot use xxxx"),
+])
+def test_an_out_that_cannot_hold_a_sweep_is_one_paragraph_exit_2(tmp_path, capsys, out,
+                                                                 expected) -> None:
+    from ilc_pin.cli import main
+
+    (tmp_path / "FILE").write_text("mine")
+    (tmp_path / "LINK").symlink_to(tmp_path / "elsewhere", target_is_directory=True)
+    out = str(tmp_path / out) if out in ("FILE", "LINK") else out
+    os.chdir(tmp_path)
+    path = write(tmp_path, sweep_data())
+    assert main(["sweep", str(path), "--out", out, "--backend", "processes"]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and "Traceback" not in err and len(err) < 600
+    assert (tmp_path / "FILE").read_text() == "mine" and not (tmp_path / "elsewhere").exists()
+
+
+def test_a_member_folder_that_is_a_link_fails_without_touching_what_it_points_to(
+        finished_inline) -> None:
+    sweep, out = finished_inline
+    outside = out.parent / "outside"
+    shutil.copytree(out / M1, outside)
+    (out / M1 / "member.json").unlink()  # even unfinished, it must not be resumed through
+    shutil.rmtree(out / M1)
+    (out / M1).symlink_to(outside, target_is_directory=True)
+    before = tree(outside)
+    info = run_sweep(sweep, out, InlineBackend())
+    assert (info["done"], info["failed"]) == (1, 1)
+    row = rows(out)[1]
+    assert row["status"] == "failed" and "is a link" in row["error"] and "m0001" in row["error"]
+    assert tree(outside) == before and (out / M1).is_symlink()
+
+
+@pytest.mark.slow
+def test_the_exit_code_says_whether_some_or_all_members_failed(tmp_path, capsys) -> None:
+    from ilc_pin.cli import main
+    from ilc_pin.cli.sweep import ALL_FAILED, ALL_RAN, SOME_FAILED
+
+    def code(kv: list, name: str) -> int:
+        path = write(tmp_path, sweep_data(parameters=[{"path": "feedback.Kv", "values": kv}]))
+        return main(["sweep", str(path), "--out", str(tmp_path / name), "--backend",
+                     "processes", "--workers", "1"])
+    fine, bad = [50.0, 50.0], [1.0, 2.0, 3.0]  # a Kv of the wrong shape fails in the run
+    assert (ALL_RAN, SOME_FAILED, ALL_FAILED) == (0, 1, 4)
+    assert code([fine], "fine") == ALL_RAN
+    assert code([fine, bad], "some") == SOME_FAILED
+    assert code([bad, bad + [4.0]], "all") == ALL_FAILED
+    out = capsys.readouterr().out
+    assert "0 done (0 converged), 2 failed of 2" in out
 
 
 # ---- Dask ---------------------------------------------------------------------------
