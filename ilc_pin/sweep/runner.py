@@ -233,18 +233,39 @@ def _pending(sweep: Sweep, out: Path, progress: SweepProgress) -> Iterator[Task]
 
 
 def _unusable(folder: Path) -> str | None:
-    """Why a member folder must not be written into, or None (absent or a real folder)."""
+    """Why a member folder must not be written into, or None (absent, or a real folder of
+    folders and regular files only: ilc_pin makes nothing else in a result folder, and
+    would write through a link or block reading a FIFO)."""
+    fix = "ilc_pin neither writes through it nor removes it: remove it yourself and run "
+    fix += "the sweep again"
     try:
         mode = os.lstat(folder).st_mode
     except FileNotFoundError:
         return None
     except OSError as exc:
         return f"{folder} cannot be read ({exc.strerror or exc})"
-    if stat.S_ISDIR(mode):
-        return None
-    what = "a link" if stat.S_ISLNK(mode) else "not a folder"
-    return (f"{folder} is {what}, not the member's result folder; ilc_pin does not write "
-            "through it nor remove it: remove it yourself and run the sweep again")
+    if not stat.S_ISDIR(mode):
+        what = "a link" if stat.S_ISLNK(mode) else "not a folder"
+        return f"{folder} is {what}, not the member's result folder; {fix}"
+    for path, what in _odd_entries(folder):
+        return f"{path} is {what}, not a file written by ilc_pin; {fix}"
+    return None
+
+
+def _odd_entries(folder: Path) -> Iterator[tuple[Path, str]]:
+    """Entries under folder that are neither folders nor regular files (links not
+    followed)."""
+    for parent, dirs, files in os.walk(folder, onerror=None, followlinks=False):
+        for name in dirs + files:
+            path = Path(parent) / name
+            try:
+                mode = os.lstat(path).st_mode
+            except OSError:
+                continue
+            if stat.S_ISLNK(mode):
+                yield path, "a link"
+            elif not (stat.S_ISDIR(mode) or stat.S_ISREG(mode)):
+                yield path, "not a regular file"
 
 
 def _remove(folder: Path) -> None:
