@@ -146,8 +146,7 @@ def parse_expression(text: str, where: str, source: str) -> Expression:
             raise fail(f"the operator {_SYMBOL[type(op)]} is not supported")
         if not isinstance(node, (ast.BinOp, ast.UnaryOp, ast.Constant, ast.Name, ast.Load,
                                  *_BINARY, *_UNARY)):
-            raise fail("not an arithmetic expression (only numbers, parameter names and "
-                       "+ - * / // % **)")
+            raise fail("not an arithmetic expression")
         if isinstance(node, ast.Constant) and (isinstance(node.value, bool) or not
                                                isinstance(node.value, (int, float))):
             raise fail(f"{_short(node.value)} is not a number")
