@@ -498,9 +498,6 @@ DAMAGES = {
         "member.json gives final_J = 0.5, its summary.json"),
     "another config's hash": (lambda o: edit_json(o / M1 / "member.json", config_sha256="0" * 64),
                               "it ran another config than this sweep now gives it"),
-    "the trials a link": (lambda o: (shutil.rmtree(o / M1 / "trials"), (o / M1 / "trials")
-                                     .symlink_to(o.parent / "ref" / M1 / "trials")),
-                          "trials/trial_0000.npz is missing"),
     "a manifest-less row and a truncated trial": (
         lambda o: (edit_json(o / M1 / "member.json", files=None),
                    (o / M1 / "trials/trial_0001.npz").write_bytes(b"PK")),
@@ -595,20 +592,36 @@ def test_an_out_that_cannot_hold_a_sweep_is_one_paragraph_exit_2(tmp_path, capsy
     assert (tmp_path / "FILE").read_text() == "mine" and not (tmp_path / "elsewhere").exists()
 
 
-def test_a_member_folder_that_is_a_link_fails_without_touching_what_it_points_to(
-        finished_inline) -> None:
+@pytest.mark.parametrize("linked, finished", [("", False), ("", True), ("trials", False),
+                                             ("trials", True), ("config.yaml", False)])
+def test_a_member_folder_that_is_or_holds_a_link_fails_untouched(finished_inline, linked,
+                                                                 finished) -> None:
     sweep, out = finished_inline
     outside = out.parent / "outside"
-    shutil.copytree(out / M1, outside)
-    (out / M1 / "member.json").unlink()  # even unfinished, it must not be resumed through
-    shutil.rmtree(out / M1)
-    (out / M1).symlink_to(outside, target_is_directory=True)
-    before = tree(outside)
+    shutil.copytree(out / M1 / linked, outside) if linked != "config.yaml" else shutil.copy(
+        out / M1 / linked, outside)
+    if not finished:  # unfinished: a resume would write through the link
+        (out / M1 / "member.json").unlink()
+    shutil.rmtree(out / M1 / linked) if linked != "config.yaml" else (out / M1 / linked).unlink()
+    (out / M1 / linked).symlink_to(outside)
+    before, inside = tree(outside), tree(out / M1) if linked else None
     info = run_sweep(sweep, out, InlineBackend())
     assert (info["done"], info["failed"]) == (1, 1)
     row = rows(out)[1]
-    assert row["status"] == "failed" and "is a link" in row["error"] and "m0001" in row["error"]
-    assert tree(outside) == before and (out / M1).is_symlink()
+    assert row["status"] == "failed" and "is a link" in row["error"]
+    assert f"m0001{'/' if linked else ''}{linked} is a link" in row["error"]
+    assert tree(outside) == before and (out / M1 / linked).is_symlink()
+    assert linked == "" or tree(out / M1) == inside
+
+
+def test_a_member_folder_holding_a_fifo_fails_without_opening_it(finished_inline) -> None:
+    sweep, out = finished_inline
+    (out / M1 / "member.json").unlink()
+    (out / M1 / "trials/trial_0001.npz").unlink()
+    os.mkfifo(out / M1 / "trials/trial_0001.npz")  # reading it would block for ever
+    info = run_sweep(sweep, out, InlineBackend())
+    assert (info["done"], info["failed"]) == (1, 1)
+    assert "trial_0001.npz is not a regular file" in rows(out)[1]["error"]
 
 
 @pytest.mark.slow

@@ -60,7 +60,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise SweepError(f"--max-members {args.max_members}: need at least 1")
     sweep = load_sweep(args.sweep, args.max_members)
     out = Path(args.out) if args.out else Path("runs") / sweep.name
-    claim_folder(sweep, out)  # a bad --out is refused before any worker starts
+    claim_folder(sweep, out, create=False)  # a bad --out: refused before workers start
     start = time.perf_counter()
     backend = make_backend(args.backend, args.workers, args.scheduler)
     show = Display(sys.stdout.isatty(), args.quiet, sweep.short_columns)

@@ -288,23 +288,24 @@ def _remove(folder: Path) -> None:
                                  "sweep again") from None
 
 
-def claim_folder(sweep: Sweep, out: Path) -> dict[str, Any]:
-    """Check that `out` can hold this sweep: new (created here), empty, or holding this very
-    sweep (a re-run continues it); returns the identity stored in sweep.json. Any other
-    folder, or one that cannot be made (`/dev/null`, `/proc/x`), is a `SweepError`."""
+def claim_folder(sweep: Sweep, out: Path, create: bool = True) -> dict[str, Any]:
+    """Check that `out` can hold this sweep: new (created here unless `create` is False),
+    empty, or holding this very sweep (a re-run continues it); returns the identity stored
+    in sweep.json. Any other folder, or one that cannot be made (`/dev/null`, `/proc/x`),
+    is a `SweepError`."""
     identity = {"name": sweep.name, "source": sweep.source,
                 "sweep": {k: v for k, v in sweep.cfg.model_dump(mode="json").items()
                           if k != "max_members"},  # a larger budget is the same sweep
                 "base": sweep.base}
     try:
-        _claim(out, identity)
+        _claim(out, identity, create)
     except OSError as exc:
         raise SweepError(f"cannot use {_cut(str(out))} as the sweep folder "
                          f"({exc.strerror or exc}); choose another --out folder") from None
     return identity
 
 
-def _claim(out: Path, identity: dict[str, Any]) -> None:
+def _claim(out: Path, identity: dict[str, Any], create: bool) -> None:
     """out is new, or holds this very sweep (a re-run continues it)."""
     if out.is_symlink() or (out.exists() and not out.is_dir()):
         raise SweepError(f"{_cut(str(out))} is {'a link' if out.is_symlink() else 'not a folder'}"
@@ -314,7 +315,12 @@ def _claim(out: Path, identity: dict[str, Any]) -> None:
         if out.exists() and any(out.iterdir()):
             raise SweepError(f"{_cut(str(out))} is not empty and holds no {SWEEP_FILE}; "
                              "choose another --out folder for the sweep")
-        out.mkdir(parents=True, exist_ok=True)
+        if create:
+            out.mkdir(parents=True, exist_ok=True)
+        else:  # its nearest existing ancestor must be a folder (not /dev/null)
+            ancestor = next(p for p in out.absolute().parents if p.exists())
+            if not ancestor.is_dir():
+                raise NotADirectoryError(20, "Not a directory")
         return
     stored = _read_sweep_json(path)
     changed = [k for k in ("sweep", "base") if stored.get(k) != identity[k]]
