@@ -69,6 +69,21 @@ def test_entries_are_crossed_first_slowest_and_zips_go_together(tmp_path) -> Non
     assert "feedback.Kp=2.0" in cfg.overrides and cfg.name == "grid-m0004"
 
 
+@pytest.mark.parametrize("start, stop, num, scale", [
+    (-3.0, 7.5, 12_345, "linear"), (1.0, 1.0 + 1e-300, 5, "linear"), (5.0, 5.0, 3, "linear"),
+    (0.0, 1.0, 1, "linear"), (1e-300, 1e300, 10_001, "log"), (2.0, 1.0, 9_000, "log"),
+    (0.1, 1000.0, 4096, "log"), (0.1, 1000.0, 4097, "log")])
+def test_a_range_made_chunk_by_chunk_has_exactly_numpys_values(start, stop, num,
+                                                               scale) -> None:
+    import numpy as np
+
+    from ilc_pin.sweep.spec import CHUNK, RangeCfg
+
+    r = RangeCfg.model_validate({"start": start, "stop": stop, "num": num, "scale": scale})
+    expected = (np.geomspace if scale == "log" else np.linspace)(start, stop, num)
+    assert np.array_equal(np.array(list(r.values())), expected) and CHUNK == 4096
+
+
 def test_a_log_range_goes_by_equal_ratios(tmp_path) -> None:
     sweep = grid(tmp_path, parameters=[{"path": "stop.tolerance", "range": {
         "start": 1e-6, "stop": 1e-3, "num": 4, "scale": "log"}}])
@@ -274,15 +289,15 @@ def test_members_are_made_lazily_so_a_huge_sweep_holds_no_list_of_them(tmp_path)
 
     tracemalloc.start()
     try:
-        sweep = grid(tmp_path, max_members=10**14, parameters=[
-            {"path": "feedback.Kp", "range": {"start": 1, "stop": 2, "num": 10**6}},
+        sweep = grid(tmp_path, max_members=10**17, parameters=[
+            {"path": "feedback.Kp", "range": {"start": 1, "stop": 2, "num": 10**9}},
             {"name": "p", "samples": 10**8, "seed": 3,
              "random": {"stop.tolerance": {"uniform": [0, 1]}}}])
         first = list(itertools.islice(sweep.members(), 3))
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert sweep.size == 10**14 and peak < 30e6  # the range's 10^6 values: 8 MB
+    assert sweep.size == 10**17 and peak < 10e6  # a range of 10^9 values would take 8 GB
     small = grid(tmp_path, parameters=[{"path": "feedback.Kp", "values": [1.0]}, {
         "name": "p", "samples": 3, "seed": 3, "random": {"stop.tolerance": {"uniform": [0, 1]}}}])
     assert [m.columns["stop.tolerance"] for m in first] == [

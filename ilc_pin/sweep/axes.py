@@ -1,6 +1,6 @@
 """The crossed entries of a sweep as lazy axes: each makes its points on demand, so a
-sweep of a million members holds no list of them (a `range` keeps its values, 8 bytes
-each; random samples are drawn again from their seed whenever the axis is walked).
+sweep of a million members holds no list of them (a `range` makes its values a chunk at
+a time; random samples are drawn again from their seed whenever the axis is walked).
 
 A point is what one value of an entry sets: its columns in sweep.csv, its names usable in
 `derived`, and the overrides (path, value) it applies.
@@ -72,16 +72,14 @@ def make_axis(p: ParameterCfg, base: dict[str, Any], where: str, source: str) ->
             parse_path(p.path)
         except ConfigError as exc:
             raise ConfigError(f"{source}: '{where}.path': {exc}") from None
-    values: Sequence[Any] = p.values if p.values is not None else p.range.values()  # type: ignore[union-attr]
-    shown: Sequence[Any] | None = p.labels
-    label, path = p.label, p.path
+    listed, shown, label, path = p.values, p.labels, p.label, p.path
 
     def points() -> Iterator[Point]:
+        values = listed if listed is not None else p.range.values()  # type: ignore[union-attr]
         for i, v in enumerate(values):
-            v = float(v) if isinstance(v, np.floating) else v
             yield Point({label: shown[i] if shown else v}, {label: v},
                         ((path, v),) if path else ())
-    return Axis(len(values), (label,), (label,), False, points,
+    return Axis(len(p), (label,), (label,), False, points,
                 ((path, f"'{where}.path'"),) if path else ())
 
 

@@ -45,6 +45,7 @@ from .expression import Expression, parse_expression, shown
 
 #: Members a sweep may have unless its file (`max_members`) or `--max-members` says more.
 MAX_MEMBERS = 10_000
+CHUNK = 4096  # range values made at a time
 
 
 class RangeCfg(Strict):
@@ -65,10 +66,37 @@ class RangeCfg(Strict):
             raise ValueError("a log range needs start > 0 and stop > 0")
         return self
 
-    def values(self) -> np.ndarray:
-        """The values, shape (num,) (8 bytes each; a member's value is made from them)."""
-        f = np.geomspace if self.scale == "log" else np.linspace
-        return f(self.start, self.stop, self.num)
+    def values(self) -> Iterator[float]:
+        """The values in order, made CHUNK at a time: nothing of size num is held."""
+        for k in range(0, self.num, CHUNK):
+            yield from (float(x) for x in self.chunk(k, min(CHUNK, self.num - k)))
+
+    def chunk(self, k: int, n: int) -> np.ndarray:
+        """Values k .. k+n-1, shape (n,): exactly those of np.linspace (np.geomspace for
+        a log range) over the whole range, whose steps this repeats."""
+        lo, hi = (math.log10(self.start), math.log10(self.stop)) if self.scale == "log" else (
+            self.start, self.stop)
+        y = np.arange(k, k + n, dtype=np.float64)
+        div, delta = self.num - 1, np.subtract(hi, lo, dtype=np.float64)
+        if div > 0:
+            step = delta / div
+            if step == 0:  # as numpy: denormal steps
+                y /= div
+                y *= delta
+            else:
+                y *= step
+        else:
+            y = y * delta
+        y += lo
+        if self.num > 1 and k + n == self.num:
+            y[-1] = hi
+        if self.scale == "log":
+            y = np.power(10.0, y)
+            if k == 0:
+                y[0] = self.start
+            if self.num > 1 and k + n == self.num:
+                y[-1] = self.stop
+        return y
 
 
 #: Largest |stop - start| of a range or |high - low| of a distribution (numpy draws
