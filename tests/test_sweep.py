@@ -79,7 +79,7 @@ def test_a_range_made_chunk_by_chunk_has_exactly_numpys_values(start, stop, num,
 
     from ilc_pin.sweep.spec import CHUNK, RangeCfg
 
-    r = RangeCfg.model_validate({"start": start, "stop": stop, "num": num, "scale": scale})
+    r = RangeCfg.validate({"start": start, "stop": stop, "num": num, "scale": scale})
     expected = (np.geomspace if scale == "log" else np.linspace)(start, stop, num)
     assert np.array_equal(np.array(list(r.values())), expected) and CHUNK == 4096
 
@@ -845,7 +845,7 @@ def test_a_killed_coordinator_loses_no_finished_member(tmp_path, backend) -> Non
 
 @pytest.mark.slow
 def test_a_member_whose_folder_another_process_holds_fails_without_writing(tmp_path) -> None:
-    from ilc_pin.lock import folder_lock
+    from ilc_pin.store.lock import folder_lock
 
     sweep = grid(tmp_path, parameters=[{"path": "feedback.Kp", "values": [10.0]}])
     out, folder = tmp_path / "out", tmp_path / "out" / "members" / "m0000"

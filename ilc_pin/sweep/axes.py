@@ -9,15 +9,17 @@ A point is what one value of an entry sets: its columns in sweep.csv, its names 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 
-from ..errors import ConfigError
-from ..overrides import parse_path
+from ilc_pin.config.overrides import parse_path
+from ilc_pin.errors import ConfigError
 
-if TYPE_CHECKING:
-    from .spec import DistributionCfg, ParameterCfg
+# The entries come from spec.py, which imports this module: they are typed by what is
+# read of them (`ParameterCfg`: values, labels, range, random, samples, seed, zip, path;
+# `DistributionCfg`: draw(rng)), not by an import back.
+ParameterCfg = DistributionCfg = Any
 
 
 @dataclass(frozen=True)

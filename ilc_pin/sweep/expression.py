@@ -19,7 +19,7 @@ import operator
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from ..errors import ConfigError
+from ilc_pin.errors import ConfigError
 
 MAX_LENGTH = 500
 MAX_NODES = 500

@@ -67,9 +67,19 @@ def damage(folder: Path, row: dict[str, Any], config: dict[str, Any]) -> str | N
     return _summary_disagrees(folder, row)
 
 
+def summary_row(summary: dict[str, Any]) -> dict[str, Any]:
+    """A finished run's row in sweep.csv, from its summary."""
+    J = summary.get("J") or [None]
+    return {"status": "done", "stop_reason": summary.get("stop_reason"),
+            "converged": bool(summary.get("converged")),
+            "iterations": summary.get("iterations"), "final_J": J[-1],
+            "best_J": summary.get("best_J"), "best_trial": summary.get("best_trial"),
+            "error": ""}
+
+
 def _summary_disagrees(folder: Path, row: dict[str, Any]) -> str | None:
-    from ..results import ResultsError, read_summary
-    from .member import summary_row
+    from ilc_pin.errors import ResultsError
+    from ilc_pin.store.results import read_summary
 
     try:
         expected = summary_row(read_summary(folder))
@@ -84,7 +94,8 @@ def _summary_disagrees(folder: Path, row: dict[str, Any]) -> str | None:
 
 def _read_whole(folder: Path, row: dict[str, Any]) -> str | None:
     """The check of a member.json without a manifest: the whole folder must read back."""
-    from ..results import ResultsError, load_run
+    from ilc_pin.errors import ResultsError
+    from ilc_pin.store.results import load_run
 
     try:
         load_run(folder)

@@ -20,7 +20,7 @@ import traceback
 from pathlib import Path
 from typing import Any
 
-from .integrity import fingerprint, manifest
+from ilc_pin.sweep.integrity import fingerprint, manifest, summary_row
 
 log = logging.getLogger(__name__)
 
@@ -43,7 +43,7 @@ def run_member(config: dict[str, Any] | str, folder: str,
     if isinstance(config, str):
         config = json.loads(config)
     try:
-        from ..lock import folder_lock
+        from ilc_pin.store.lock import folder_lock
 
         with folder_lock(out, "sweep member"):  # held until member.json is written
             return _run_locked(config, out, start)
@@ -56,9 +56,9 @@ def _run_locked(config: dict[str, Any], out: Path, start: float) -> dict[str, An
     try:
         from threadpoolctl import threadpool_limits
 
-        from ..config import parse_config
-        from ..learn import run_config
-        from ..results import list_trials
+        from ilc_pin.config.sections import parse_config
+        from ilc_pin.learn import run_config
+        from ilc_pin.store.results import list_trials
 
         with threadpool_limits(1):  # one BLAS thread: same numbers on every backend
             summary, _ = run_config(parse_config(config), out, resume=bool(list_trials(out)))
@@ -75,15 +75,6 @@ def _run_locked(config: dict[str, Any], out: Path, start: float) -> dict[str, An
 
 def _worker() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
-
-
-def summary_row(summary: dict[str, Any]) -> dict[str, Any]:
-    J = summary.get("J") or [None]
-    return {"status": "done", "stop_reason": summary.get("stop_reason"),
-            "converged": bool(summary.get("converged")),
-            "iterations": summary.get("iterations"), "final_J": J[-1],
-            "best_J": summary.get("best_J"), "best_trial": summary.get("best_trial"),
-            "error": ""}
 
 
 #: Largest member.json read back [bytes] (a real one, with its manifest, is a few kB).
@@ -109,7 +100,7 @@ def read_row(folder: Path) -> dict[str, Any] | None:
 
 
 def _write_row(out: Path, row: dict[str, Any]) -> None:
-    from ..results import write_json
+    from ilc_pin.store.results import write_json
 
     try:
         write_json(out / MEMBER_FILE, row)

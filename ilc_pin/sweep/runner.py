@@ -35,11 +35,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
-from ..results import atomic_write, write_json
-from .backends import SweepError
-from .integrity import damage
-from .member import MEMBER_FILE, ROW_FIELDS, read_row, run_member
-from .spec import Member, Sweep
+from ilc_pin.store.results import atomic_write, write_json
+from ilc_pin.sweep.backends import SweepError
+from ilc_pin.sweep.integrity import damage
+from ilc_pin.sweep.member import MEMBER_FILE, ROW_FIELDS, read_row, run_member
+from ilc_pin.sweep.spec import Member, Sweep
 
 log = logging.getLogger(__name__)
 
@@ -271,7 +271,7 @@ def _odd_entries(folder: Path) -> Iterator[tuple[Path, str]]:
 def _remove(folder: Path) -> None:
     """Delete a failed member's files, unless a process still works in the folder (its
     lock). Links inside are removed themselves, never followed."""
-    from ..lock import folder_lock
+    from ilc_pin.store.lock import folder_lock
 
     with folder_lock(folder, "sweep coordinator"):
         for child in folder.iterdir():
@@ -294,7 +294,7 @@ def claim_folder(sweep: Sweep, out: Path, create: bool = True) -> dict[str, Any]
     in sweep.json. Any other folder, or one that cannot be made (`/dev/null`, `/proc/x`),
     is a `SweepError`."""
     identity = {"name": sweep.name, "source": sweep.source,
-                "sweep": {k: v for k, v in sweep.cfg.model_dump(mode="json").items()
+                "sweep": {k: v for k, v in sweep.cfg.as_dict(mode="json").items()
                           if k != "max_members"},  # a larger budget is the same sweep
                 "base": sweep.base}
     try:
@@ -396,7 +396,7 @@ def _cell(value: Any) -> Any:
     if isinstance(value, float):
         return repr(value) if math.isfinite(value) else ""
     if isinstance(value, (list, dict)):
-        from ..overrides import format_value
+        from ilc_pin.config.overrides import format_value
 
         return format_value(value)
     return value
