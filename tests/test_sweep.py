@@ -361,6 +361,22 @@ def test_two_parameters_setting_the_same_config_value_are_refused_at_load(
     assert expected in str(info.value) and "zip" in str(info.value)
 
 
+def test_messages_cut_the_values_they_echo(tmp_path) -> None:
+    huge = "x" * 5000
+    with pytest.raises(ConfigError) as info:  # the member's values in the message
+        grid(tmp_path, parameters=[{"name": "a", "values": [huge]},
+                                   {"path": "time.dt", "values": ["fast"]}])
+    assert "a=" + "x" * 37 + "..." in str(info.value) and len(str(info.value)) < 1000
+    with pytest.raises(ConfigError) as info:  # a wrong value of the file itself
+        grid(tmp_path, parameters=[{"name": huge, "samples": huge, "random": {
+            "stop.tolerance": {"uniform": [0, 1]}}}])
+    assert len(str(info.value)) < 1000
+    with pytest.raises(ConfigError) as info:
+        list(grid(tmp_path, parameters=[{"name": "a", "values": [huge]}],
+                  derived={"stop.tolerance": "a * 2"}).members())
+    assert len(str(info.value)) < 1000 and "parameter 'a' is 'xxx" in str(info.value)
+
+
 def test_set_and_a_parameter_of_the_same_path_are_fine_the_parameter_wins(tmp_path) -> None:
     sweep = grid(tmp_path, set={"feedback.Kp": 5.0},
                  parameters=[{"path": "feedback.Kp", "values": [1.0, 2.0]}])

@@ -309,8 +309,14 @@ class Sweep:
         return parse_config(data, self.base_dir, source)
 
 
-def _describe_columns(columns: dict[str, Any]) -> str:
-    return ", ".join(f"{k}={format_value(v)}" for k, v in columns.items())
+def _describe_columns(columns: dict[str, Any], limit: int = 200) -> str:
+    """The member's values for messages, each cut to 40 characters, all to `limit`."""
+    text = ", ".join(f"{k}={_cut(format_value(v), 40)}" for k, v in columns.items())
+    return _cut(text, limit)
+
+
+def _cut(text: str, limit: int) -> str:
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 # ---- loading --------------------------------------------------------------------------
@@ -436,4 +442,5 @@ def _describe_sweep_error(err: dict[str, Any]) -> str:
     if err["type"] == "too_short":
         return f"'{path}' is empty: give at least one entry"
     return f"'{path}': {err['msg']}" + (
-        f" (got {err['input']!r})" if not isinstance(err.get("input"), (dict, list)) else "")
+        f" (got {_cut(repr(err['input']), 80)})" if not isinstance(err.get("input"),
+                                                                (dict, list)) else "")
