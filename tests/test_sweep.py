@@ -645,6 +645,29 @@ def test_a_member_folder_that_is_or_holds_a_link_fails_untouched(finished_inline
     assert linked == "" or tree(out / M1) == inside
 
 
+def test_a_failed_member_that_another_process_holds_is_not_cleared(tmp_path) -> None:
+    sweep = grid(tmp_path, parameters=[{"path": "feedback.Kv", "values": [
+        [50.0, 50.0], [1.0, 2.0, 3.0]]}])  # the second fails in its run
+    out = tmp_path / "out"
+    run_sweep(sweep, out, InlineBackend())
+    folder = out / "members/m0001"
+    before = tree(folder)
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time; from ilc_pin.store.lock import folder_lock\n"
+        "with folder_lock(sys.argv[1], 'test'):\n print('held', flush=True); time.sleep(60)"),
+        str(folder)], env=ENV, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        info = run_sweep(sweep, out, InlineBackend())
+    finally:
+        holder.kill()
+        holder.wait(10)
+    assert (info["done"], info["failed"]) == (1, 1)
+    assert f"pid {holder.pid}" in rows(out)[1]["error"]
+    assert {k: v for k, v in tree(folder).items() if k != ".lock"} == {
+        k: v for k, v in before.items() if k != ".lock"}
+
+
 def test_a_member_folder_holding_a_fifo_fails_without_opening_it(finished_inline) -> None:
     sweep, out = finished_inline
     (out / M1 / "member.json").unlink()

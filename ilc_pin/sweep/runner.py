@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
+from ilc_pin.errors import IlcError
 from ilc_pin.store.results import atomic_write, write_json
 from ilc_pin.sweep.backends import SweepError
 from ilc_pin.sweep.integrity import damage
@@ -214,6 +215,7 @@ def _pending(sweep: Sweep, out: Path, progress: SweepProgress) -> Iterator[Task]
         config = sweep.member_config(member).resolved()
         unusable = _unusable(folder)
         if unusable:
+            log.warning("member %s: %s", member.name, unusable)
             progress.failed += 1
             progress.unwritten[member.name] = {"status": "failed", "error": unusable}
             continue
@@ -228,7 +230,12 @@ def _pending(sweep: Sweep, out: Path, progress: SweepProgress) -> Iterator[Task]
                         member.name, _cut(problem))
             progress.redone[member.name] = _cut(problem)
         if row is not None:  # failed or damaged: start it again
-            _remove(folder)
+            try:
+                _remove(folder)
+            except IlcError as exc:  # e.g. another process holds the folder: not ours now
+                progress.failed += 1
+                progress.unwritten[member.name] = {"status": "failed", "error": str(exc)}
+                continue
         yield Task(member.name, config, folder, member)
 
 
