@@ -22,7 +22,7 @@ import yaml
 
 from conftest import PAPER, ROOT
 from ilc_pin import ConfigError, load_run
-from ilc_pin.sweep import Task, load_sweep, make_backend, parse_sweep, run_sweep
+from ilc_pin.sweep import Task, make_backend, parse_sweep, run_sweep
 from ilc_pin.sweep.backends import InlineBackend, SweepError
 from ilc_pin.sweep.runner import SweepProgress, run_tasks
 

@@ -46,6 +46,10 @@ from ilc_pin.sweep.expression import Expression, parse_expression, shown
 #: Members a sweep may have unless its file (`max_members`) or `--max-members` says more.
 MAX_MEMBERS = 10_000
 CHUNK = 4096  # range values made at a time
+#: Largest |stop - start| of a range or |high - low| of a distribution (numpy draws
+#: low + (high - low) * u: the span itself must be a finite float).
+MAX_SPAN = sys.float_info.max
+INT64 = (-2**63, 2**63 - 1)
 
 
 class RangeCfg(Strict):
@@ -98,11 +102,6 @@ class RangeCfg(Strict):
                 y[-1] = self.stop
         return y
 
-
-#: Largest |stop - start| of a range or |high - low| of a distribution (numpy draws
-#: low + (high - low) * u: the span itself must be a finite float).
-MAX_SPAN = sys.float_info.max
-INT64 = (-2**63, 2**63 - 1)
 
 
 class DistributionCfg(Strict):
