@@ -625,24 +625,36 @@ def test_an_out_that_cannot_hold_a_sweep_is_one_paragraph_exit_2(tmp_path, capsy
 
 @pytest.mark.parametrize("linked, finished", [("", False), ("", True), ("trials", False),
                                              ("trials", True), ("config.yaml", False)])
-def test_a_member_folder_that_is_or_holds_a_link_fails_untouched(finished_inline, linked,
-                                                                 finished) -> None:
+def test_a_member_folder_that_is_or_holds_a_link_refuses_the_sweep_untouched(
+        finished_inline, linked, finished) -> None:
+    from ilc_pin.errors import ResultsError
+
     sweep, out = finished_inline
     outside = out.parent / "outside"
     shutil.copytree(out / M1 / linked, outside) if linked != "config.yaml" else shutil.copy(
         out / M1 / linked, outside)
     if not finished:  # unfinished: a resume would write through the link
         (out / M1 / "member.json").unlink()
+    (out / "members/m0000/member.json").unlink()  # another member to resume: not run either
     shutil.rmtree(out / M1 / linked) if linked != "config.yaml" else (out / M1 / linked).unlink()
     (out / M1 / linked).symlink_to(outside)
-    before, inside = tree(outside), tree(out / M1) if linked else None
-    info = run_sweep(sweep, out, InlineBackend())
-    assert (info["done"], info["failed"]) == (1, 1)
-    row = rows(out)[1]
-    assert row["status"] == "failed" and "is a link" in row["error"]
-    assert f"m0001{'/' if linked else ''}{linked} is a link" in row["error"]
-    assert tree(outside) == before and (out / M1 / linked).is_symlink()
-    assert linked == "" or tree(out / M1) == inside
+    before, sweep_before = tree(outside), tree(out)
+    with pytest.raises(ResultsError) as info:
+        run_sweep(sweep, out, InlineBackend())
+    assert "symbolic link" in str(info.value) and str(out / M1 / linked) in str(info.value)
+    assert tree(outside) == before and tree(out) == sweep_before  # nothing ran, nothing moved
+
+
+def test_a_member_folder_holding_a_fifo_refuses_the_sweep_without_opening_it(
+        finished_inline) -> None:
+    from ilc_pin.errors import ResultsError
+
+    sweep, out = finished_inline
+    (out / M1 / "member.json").unlink()
+    (out / M1 / "trials/trial_0001.npz").unlink()
+    os.mkfifo(out / M1 / "trials/trial_0001.npz")  # reading it would block for ever
+    with pytest.raises(ResultsError, match="trial_0001.npz: it is not a regular file"):
+        run_sweep(sweep, out, InlineBackend())
 
 
 def test_a_failed_member_that_another_process_holds_is_not_cleared(tmp_path) -> None:
@@ -666,16 +678,6 @@ def test_a_failed_member_that_another_process_holds_is_not_cleared(tmp_path) -> 
     assert f"pid {holder.pid}" in rows(out)[1]["error"]
     assert {k: v for k, v in tree(folder).items() if k != ".lock"} == {
         k: v for k, v in before.items() if k != ".lock"}
-
-
-def test_a_member_folder_holding_a_fifo_fails_without_opening_it(finished_inline) -> None:
-    sweep, out = finished_inline
-    (out / M1 / "member.json").unlink()
-    (out / M1 / "trials/trial_0001.npz").unlink()
-    os.mkfifo(out / M1 / "trials/trial_0001.npz")  # reading it would block for ever
-    info = run_sweep(sweep, out, InlineBackend())
-    assert (info["done"], info["failed"]) == (1, 1)
-    assert "trial_0001.npz is not a regular file" in rows(out)[1]["error"]
 
 
 @pytest.mark.slow
@@ -1009,3 +1011,11 @@ def test_without_dask_the_sweep_falls_back_to_local_processes(tmp_path) -> None:
                             "tcp://127.0.0.1:1"], env=ENV, capture_output=True, text=True,
                            timeout=300, cwd=tmp_path)
     assert again.returncode == 2 and "needs Dask: pip install 'ilc_pin[dask]'" in again.stderr
+
+
+@pytest.mark.parametrize("path", ["feedback." + "K" * 5000, "x" * 5000,
+                                  "feedback.Kv" + "[0]" * 2000])
+def test_a_long_sweep_path_is_echoed_cut_in_a_short_message(tmp_path, path):
+    with pytest.raises(ConfigError) as err:
+        grid(tmp_path, parameters=[{"path": path, "values": [1.0, 2.0]}])
+    assert len(str(err.value)) < 900 and "characters)" in str(err.value), str(err.value)

@@ -22,7 +22,8 @@ damaged and failed ones again and resumes unfinished ones.
 exit codes:
   0    every member ran (converged or not)
   1    some members failed (their errors are in sweep.csv), the others ran
-  2    bad input: the sweep file, --out or a sweep folder of another sweep; nothing ran
+  2    bad input: the sweep file, --out, a folder of another sweep or with a link in
+       it; nothing ran
   4    every member failed
   130  interrupted (Ctrl-C): every finished member is kept; run the command again
 """

@@ -16,7 +16,8 @@ it). It skips a member whose member.json says done and whose folder is intact
 with summary.json); it runs again from scratch a member that failed or whose folder is
 damaged (with a warning naming what was wrong; counted in sweep.json `redone`), and
 resumes a member without member.json (killed while running). A member folder that is a
-link or not a folder is never touched: that member fails, naming it.
+link or not a folder, or holds a link or a FIFO, refuses the sweep before anything runs
+(`check_member_folder`): nothing is written, read or removed through it.
 """
 
 from __future__ import annotations
@@ -28,13 +29,13 @@ import logging
 import math
 import os
 import queue
-import shutil
 import stat
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
+from ilc_pin import safe_fs
 from ilc_pin.errors import IlcError
 from ilc_pin.store.results import atomic_write, write_json
 from ilc_pin.sweep.backends import SweepError
@@ -191,6 +192,7 @@ def run_sweep(sweep: Sweep, out: str | Path, backend: Any,
     progress = SweepProgress(total=sweep.size)
     for member in sweep.members():  # validate all first (streamed): bad input runs nothing
         sweep.member_config(member)
+        check_member_folder(out, member_folder(out, member))
     started = time.time()
     info = identity | {"size": sweep.size, "columns": sweep.columns,
                        "random_columns": sweep.random_columns, "backend": backend.describe(),
@@ -213,12 +215,8 @@ def _pending(sweep: Sweep, out: Path, progress: SweepProgress) -> Iterator[Task]
     for member in sweep.members():
         folder = member_folder(out, member)
         config = sweep.member_config(member).resolved()
-        unusable = _unusable(folder)
-        if unusable:
-            log.warning("member %s: %s", member.name, unusable)
-            progress.failed += 1
-            progress.unwritten[member.name] = {"status": "failed", "error": unusable}
-            continue
+        # checked before the sweep started; a link made meanwhile still stops it here
+        safe_fs.folders(out, folder, create=False, action="run the sweep member in")
         row = read_row(folder)
         if row is not None and row.get("status") == "done":
             problem = damage(folder, row, config)
@@ -239,24 +237,19 @@ def _pending(sweep: Sweep, out: Path, progress: SweepProgress) -> Iterator[Task]
         yield Task(member.name, config, folder, member)
 
 
-def _unusable(folder: Path) -> str | None:
-    """Why a member folder must not be written into, or None (absent, or a real folder of
-    folders and regular files only: ilc_pin makes nothing else in a result folder, and
-    would write through a link or block reading a FIFO)."""
-    fix = "ilc_pin neither writes through it nor removes it: remove it yourself and run "
-    fix += "the sweep again"
-    try:
-        mode = os.lstat(folder).st_mode
-    except FileNotFoundError:
-        return None
-    except OSError as exc:
-        return f"{folder} cannot be read ({exc.strerror or exc})"
-    if not stat.S_ISDIR(mode):
-        what = "a link" if stat.S_ISLNK(mode) else "not a folder"
-        return f"{folder} is {what}, not the member's result folder; {fix}"
+def check_member_folder(out: Path, folder: Path) -> None:
+    """A member folder must be absent or a real folder (as out/members) holding folders and
+    regular files only: ilc_pin makes nothing else in a result folder, and a resume or a
+    redo would write or delete through a link, or block reading a FIFO. `ResultsError`
+    naming the entry otherwise (the sweep is refused before anything runs)."""
+    action = "run the sweep member in"
+    safe_fs.folders(out, folder, create=False, action=action)
+    if not folder.is_dir():
+        return
     for path, what in _odd_entries(folder):
-        return f"{path} is {what}, not a file written by ilc_pin; {fix}"
-    return None
+        if what == "a link":
+            raise safe_fs.link_error(path, action, folder)
+        safe_fs.refuse_link(path, action)
 
 
 def _odd_entries(folder: Path) -> Iterator[tuple[Path, str]]:
@@ -285,10 +278,7 @@ def _remove(folder: Path) -> None:
             if child.name == ".lock":
                 continue
             try:
-                if child.is_dir() and not child.is_symlink():
-                    shutil.rmtree(child)
-                else:
-                    child.unlink()
+                safe_fs.remove(child, folder)  # a link goes itself, never what it points to
             except OSError as exc:
                 raise SweepError(f"cannot clear {child} to run the member again "
                                  f"({exc.strerror or exc}); remove it yourself and run the "
