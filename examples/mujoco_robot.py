@@ -17,7 +17,8 @@ What the learner does not know about this robot: --armature, --frictionloss, --d
 --gain-scale, --noise, and MuJoCo's own integrator and joint model.
 
 As the robot program of `plant.type: external` (`ilc-pin run`), it is called once per
-trial with the command and measured paths appended (see README, "A MuJoCo stand-in robot").
+trial with the command and measured paths appended (see docs/guide/mujoco.md, "A MuJoCo
+stand-in robot").
 """
 
 from __future__ import annotations

@@ -170,8 +170,8 @@ def _auto_weights(cfg: Config, learner: LearnerModel, q0: np.ndarray,
 
 #: Exact updates `linearize: prediction` learns on the learner's own model before it
 #: predicts the trial it linearizes along (config `model_updates`): the first trial's
-#: linearization alone learns slowly where the motion moves far from it (measured in the
-#: README, section "Norm-optimal ILC").
+#: linearization alone learns slowly where the motion moves far from it (measured in
+#: docs/guide/learning.md, "Where it linearises").
 MODEL_UPDATES = 2
 
 

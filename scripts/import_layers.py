@@ -145,22 +145,51 @@ def upward(graph: dict[str, set[str]], layers: list[tuple[str, list[str]]] = LAY
 
 
 def figure(path: Path) -> None:
-    """Draw the layers, bottom to top, as a PNG."""
+    """Draw the layers, bottom to top, as a PNG: one band per layer, one box per unit
+    (with its number of modules), the composition root marked."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import FancyArrowPatch, FancyBboxPatch
 
-    fig, ax = plt.subplots(figsize=(8, 0.55 * len(LAYERS) + 0.6))
-    for i, (name, units) in enumerate(LAYERS):
-        ax.add_patch(plt.Rectangle((0, i), 10, 0.86, color=plt.cm.Blues(0.25 + 0.5 * i / len(LAYERS))))
-        ax.text(0.2, i + 0.43, name, va="center", fontsize=10, weight="bold")
-        ax.text(3.6, i + 0.43, "   ".join(u + ("/" if (Path(__file__).parents[1] / "ilc_pin" / u).is_dir() else ".py")
-                                           for u in units if u != "_version"),
-                va="center", fontsize=10, family="monospace")
-    ax.set_xlim(0, 10)
-    ax.set_ylim(0, len(LAYERS))
+    pkg = Path(__file__).resolve().parents[1] / "ilc_pin"
+    mods = modules(pkg)
+    rows = [(name, [u for u in units if u != "_version"]) for name, units in LAYERS]
+    fig, ax = plt.subplots(figsize=(9.5, 0.62 * len(rows) + 1.0))
+    left, width, h = 2.9, 8.6, 0.78
+    for i, (name, units) in enumerate(rows):
+        root = "experiment" in units
+        band = "#fde9c9" if root else ("#eef3fa" if i % 2 else "#e1eaf6")
+        ax.add_patch(FancyBboxPatch((0.05, i + 0.04), left + width, h + 0.1,
+                                    boxstyle="round,pad=0.0,rounding_size=0.08",
+                                    fc=band, ec="none"))
+        ax.text(0.2, i + 0.5, name, va="center", fontsize=10.5, weight="bold",
+                color="#7a4a00" if root else "#1f3a5f")
+        w = min(2.05, (width - 0.2) / max(len(units), 1) - 0.15)
+        for k, u in enumerate(units):
+            x = left + 0.1 + k * (w + 0.15)
+            is_pkg = (pkg / u).is_dir()
+            n = sum(1 for m in mods if m == f"ilc_pin.{u}" or m.startswith(f"ilc_pin.{u}."))
+            ax.add_patch(FancyBboxPatch((x, i + 0.16), w, h - 0.18,
+                                        boxstyle="round,pad=0.0,rounding_size=0.06",
+                                        fc="white", ec="#c07a00" if root else "#4a78b0",
+                                        lw=1.4 if root else 1.0))
+            label = u + ("/" if is_pkg else ".py")
+            ax.text(x + w / 2, i + 0.58 if is_pkg else i + 0.5, label, ha="center",
+                    va="center", fontsize=10, family="monospace")
+            if is_pkg:
+                ax.text(x + w / 2, i + 0.33, f"{n} modules", ha="center", va="center",
+                        fontsize=7.5, color="#555555")
+    ax.add_patch(FancyArrowPatch((left + width + 0.45, len(rows) - 0.3), (left + width + 0.45, 0.3),
+                                 arrowstyle="-|>", mutation_scale=16, lw=1.6, color="#555555"))
+    ax.text(left + width + 0.62, len(rows) / 2, "imports point down only", rotation=270,
+            va="center", ha="left", fontsize=9, color="#555555")
+    ax.set_xlim(0, left + width + 1.0)
+    ax.set_ylim(0, len(rows) + 0.05)
     ax.axis("off")
-    ax.set_title("ilc_pin: each layer imports only the layers below it", fontsize=11)
+    ax.set_title("ilc_pin: each layer imports only its own layer and the layers below it\n"
+                 "(scripts/import_layers.py, LAYERS; orange: the composition root)",
+                 fontsize=10.5)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 

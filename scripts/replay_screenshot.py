@@ -1,4 +1,4 @@
-"""Make the README's replay screenshot with the project's own tooling.
+"""Make the guide's replay screenshot (docs/replay.png) with the project's own tooling.
 
     PYTHONPATH=. python scripts/replay_screenshot.py [--out docs/replay.png]
 

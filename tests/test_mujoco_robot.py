@@ -28,7 +28,7 @@ UR5_ROBOT = ["--robot", "ur5", "--gravity-compensation", "--gain-scale", "0.8",
 
 
 def play(command: Path, measured: Path, *options: str) -> str:
-    """Run the robot program's main() in this process (the README test runs it as a
+    """Run the robot program's main() in this process (the guide's session test runs it as a
     program); returns what it printed."""
     import contextlib
     import importlib.util
@@ -120,11 +120,12 @@ def test_norm_optimal_learns_the_mujoco_robot_within_5_trials(path, tmp_path) ->
     assert summary["stop_reason"] == "converged" and summary["J"][-1] < 1e-6
 
 
-def readme_session() -> list[list[str]]:
-    """The commands of the README's session with the stand-in robot, as argument lists."""
+def guide_session() -> list[list[str]]:
+    """The commands of the guide's session with the stand-in robot (docs/guide/mujoco.md),
+    as argument lists."""
     import shlex
 
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "guide" / "mujoco.md").read_text()
     block = text[text.index("A full session with it"):]
     block = block[block.index("```bash") + 7:]
     block = block[:block.index("```")].replace("\\\n", " ")
@@ -140,13 +141,13 @@ def readme_session() -> list[list[str]]:
 
 
 @pytest.mark.slow
-def test_the_readme_session_with_the_stand_in_robot_works_as_typed(tmp_path) -> None:
+def test_the_guide_session_with_the_stand_in_robot_works_as_typed(tmp_path) -> None:
     import json
     import os
 
     for name in ("configs", "examples"):
         (tmp_path / name).symlink_to(ROOT / name)
-    commands = readme_session()
+    commands = guide_session()
     assert len(commands) == 5 and "--resume" in commands[3]
     env = os.environ | {"PYTHONPATH": str(ROOT)}
     for argv in commands:

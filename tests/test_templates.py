@@ -1,4 +1,5 @@
-"""The templates learn on every arm of the README's table with only `robot.source` changed."""
+"""The templates learn on every arm of their table (docs/guide/robots.md) with only
+`robot.source` changed."""
 
 from __future__ import annotations
 

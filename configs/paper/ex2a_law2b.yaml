@@ -2,7 +2,7 @@
 # three times in T = 3 s. Kinematic model (18) with velocity damping D = 10 (the damped
 # case), u a joint acceleration; simplified output Jacobian G = [[J, 0], [0, J]]; law 2.b.
 # The paper does not give L (docs/paper-reading.md, reading 7). A sweep over Lv in {5, 10, 20, 40} and
-# Lp/Lv in {1, 5, 10} (README, "Example 2") converges for Lv <= 10 with Lp = Lv and
+# Lp/Lv in {1, 5, 10} (docs/guide/paper.md) converges for Lv <= 10 with Lp = Lv and
 # diverges for Lv >= 20; we use the fastest, L = [10 I, 10 I] acting on G^+ e.
 name: ex2a_law2b
 description: Paper Example 2A, damped kinematic 3-link arm, task-space circle, law 2.b.

@@ -9,8 +9,8 @@
 #
 #   ilc-pin run configs/robot/panda_mujoco_torque.yaml
 #
-# benchmarks/mujoco_study.py learns it with norm-optimal ILC and with law 2.b (README,
-# "MuJoCo as the robot").
+# benchmarks/mujoco_study.py learns it with norm-optimal ILC and with law 2.b
+# (docs/guide/mujoco.md, "Two MuJoCo robots and a study").
 name: panda_mujoco_torque
 description: Panda on the torque channel (gravity by the robot), played in MuJoCo with joint friction, norm-optimal ILC.
 robot:

@@ -3,7 +3,7 @@
 # (MuJoCo at 1 kHz, servo gains 20 % below the learner's model, armature 0.1 kg m^2,
 # friction loss 0.5 N m, encoder noise 1e-4 rad), which reads the command file and writes
 # a 1 kHz /joint_states log with jittered stamps and a 0.3 s lead-in, as a robot's logger
-# would. The same folder works with `ilc-pin step` by hand (README, "MuJoCo as the robot").
+# would. The same folder works with `ilc-pin step` by hand (docs/guide/mujoco.md).
 #
 #   ilc-pin run configs/robot/ur5_mujoco_external.yaml --out sessions/ur5
 #

@@ -10,8 +10,8 @@
 #
 #   ilc-pin run configs/robot/ur5_mujoco_position.yaml
 #
-# benchmarks/mujoco_study.py learns it with norm-optimal ILC and with law 2.b (README,
-# "MuJoCo as the robot").
+# benchmarks/mujoco_study.py learns it with norm-optimal ILC and with law 2.b
+# (docs/guide/mujoco.md, "Two MuJoCo robots and a study").
 name: ur5_mujoco_position
 description: UR5 on the position channel, played in MuJoCo (servo gains -20 %, armature, friction), norm-optimal ILC.
 robot:

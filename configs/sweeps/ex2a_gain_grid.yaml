@@ -1,4 +1,4 @@
-# Example 2A's gain sweep (README, "Example 2's gain"): law 2.b with L = [Lp I, Lv I] on
+# Example 2A's gain sweep (docs/guide/paper.md, "Example 2's gain"): law 2.b with L = [Lp I, Lv I] on
 # G^+ e, over Lv in {5, 10, 20, 40} and Lp/Lv in {1, 5, 10}; the shipped config
 # (configs/paper/ex2a_law2b.yaml) uses the fastest, Lp = Lv = 10.
 #   ilc-pin sweep configs/sweeps/ex2a_gain_grid.yaml     then   ilc-pin plot runs/ex2a_gain_grid

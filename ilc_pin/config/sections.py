@@ -658,7 +658,8 @@ class MeasurementCfg(Strict):
 
 
 class Config(Strict):
-    """A whole experiment. See configs/ for examples and README.md for every field."""
+    """A whole experiment. See configs/ for examples and docs/guide/configuration.md for every
+    field."""
 
     name: Annotated[str, PlainValidator(check_name)] | None = None
     description: str = ""

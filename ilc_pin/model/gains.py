@@ -93,8 +93,9 @@ def task_pd(robot: Robot, J: np.ndarray, q0: np.ndarray, w: float) -> dict[str, 
     """Kp, Kv (m, m) from the task-space inertia Lambda(q0) = (J M^-1 J^T)^-1; Kd, Kn
     (nv, nv) from M(q0); J: the task Jacobian at q0, shape (m, nv). The joint damping and
     the posture stiffness are softer than the task loop (factors 1/2 and 0.3, chosen on
-    the arms of the README's table): stiffer ones make the first updates large and the
-    run converge slowly (UR10), softer ones let the null space drift (UR3)."""
+    the arms of the templates' table, docs/guide/robots.md): stiffer ones make the first
+    updates large and the run converge slowly (UR10), softer ones let the null space
+    drift (UR3)."""
     M = robot.M(q0)
     Lam = np.linalg.inv(J @ np.linalg.solve(M, J.T))
     Lam = 0.5 * (Lam + Lam.T)

@@ -293,7 +293,7 @@ class Session:
 
     # ---- commands ----------------------------------------------------------------------
     def command_arrays(self, u_ff: np.ndarray, iteration: int) -> dict[str, Any]:
-        """The arrays of command.npz for learned signal u_ff (see the README)."""
+        """The arrays of command.npz for learned signal u_ff (docs/guide/real-robots.md)."""
         ex, runner = self.experiment, self.experiment.runner
         nv, m = self.nv, ex.output.m
         Kp, Kv = robot_gains(self.config, nv, ex.feedback)
