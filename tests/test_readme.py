@@ -1,17 +1,21 @@
-"""Every command the README shows works when typed in order on a fresh clone.
+"""Every command the README shows works when typed in order on a fresh clone, and so does
+every block of the guide marked runnable.
 
 The README's fenced `bash` blocks are run line by line, in order, in a copy of the tracked
 files (a fresh clone minus .git), with the test's virtual environment as `.venv`; `python`
 blocks are run with that environment's interpreter. The set-up block (the first one) is
 what `.ci/run` runs before the tests, so here its install steps are only checked to be
-what CI runs, and its main job (`.venv/bin/ilc-pin run ...`) is run in the copy. A command that serves until Ctrl-C (`ilc-pin view`) must print its URL, then is
-stopped.
+what CI runs, and its main job (`.venv/bin/ilc-pin run ...`) is run in the copy. A command
+that serves until Ctrl-C (`ilc-pin view`) must print its URL, then is stopped.
+
+Then, in the same copy (after the tour, as a reader who followed it has it), every block of
+the guide whose fence's info string is exactly `bash runnable` (or `python runnable`) is run
+the same way, page by page in the order of mkdocs.yml's navigation.
 """
 
 from __future__ import annotations
 
 import os
-import re
 import shlex
 import shutil
 import signal
@@ -23,14 +27,9 @@ from pathlib import Path
 import pytest
 
 from conftest import ROOT
+from docs_pages import blocks, docs_dir, nav_pages, runnable_blocks
 
-FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.M | re.S)
 SERVES = ("ilc-pin view",)
-
-
-def blocks(text: str) -> list[tuple[str, str]]:
-    """(language, body) of every fenced block, in order."""
-    return [(m.group(1), m.group(2)) for m in FENCE.finditer(text)]
 
 
 def commands(body: str) -> list[str]:
@@ -65,7 +64,7 @@ def _env(clone: Path) -> dict[str, str]:
     return dict(os.environ, PYTHONPATH=str(clone), MPLBACKEND="Agg")
 
 
-def run_shell(command: str, clone: Path, timeout: float = 600) -> None:
+def run_shell(command: str, clone: Path, timeout: float = 600, where: str = "README") -> None:
     env = _env(clone)
     line = f"source .venv/bin/activate && {command}"
     if command.startswith(SERVES):
@@ -86,28 +85,45 @@ def run_shell(command: str, clone: Path, timeout: float = 600) -> None:
         return
     done = subprocess.run(["bash", "-c", line], cwd=clone, env=env, capture_output=True,
                           text=True, timeout=timeout)
-    assert done.returncode == 0, (f"README command failed (exit {done.returncode}): "
+    assert done.returncode == 0, (f"{where} command failed (exit {done.returncode}): "
                                   f"{command}\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}")
 
 
-@pytest.mark.slow
-def test_every_readme_command_works_in_order_on_a_fresh_clone(tmp_path: Path) -> None:
-    readme = (ROOT / "README.md").read_text()
-    found = blocks(readme)
-    setup = [b for lang, b in found if lang == "bash"][0]
+def run_python(body: str, clone: Path, where: str = "README") -> None:
+    done = subprocess.run([sys.executable, "-c", body], cwd=clone, env=_env(clone),
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, f"{where} Python block failed:\n{body}\n{done.stderr}"
+
+
+def readme_blocks() -> list[tuple[str, str]]:
+    """(language, body) of the README's fenced blocks, in order."""
+    return [(info.split()[0] if info else "", body)
+            for info, body in blocks((ROOT / "README.md").read_text())]
+
+
+def setup_block() -> str:
+    return next(b for lang, b in readme_blocks() if lang == "bash")
+
+
+def test_the_readme_set_up_is_what_ci_runs() -> None:
     ci = (ROOT / ".ci" / "run").read_text()
-    for command in commands(setup):
+    for command in commands(setup_block()):
         for part in command.split("&&"):
             part = part.strip()
             exe = shlex.split(part)[0].removeprefix(".venv/bin/")
             assert exe in ci, f"set-up step {part!r} is not what .ci/run runs"
-    clone = fresh_copy(tmp_path / "clone")
-    for command in commands(setup):  # the set-up's main job, as a newcomer has it
+
+
+@pytest.fixture(scope="module")
+def toured(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A fresh copy in which every command of the README has run, in order."""
+    clone = fresh_copy(tmp_path_factory.mktemp("readme") / "clone")
+    for command in commands(setup_block()):  # the set-up's main job, as a newcomer has it
         for part in command.split("&&"):
             if part.strip().startswith(".venv/bin/ilc-pin"):
                 run_shell(part.strip(), clone)
     first = True
-    for lang, body in found:
+    for lang, body in readme_blocks():
         if lang == "bash":
             if first:
                 first = False
@@ -115,9 +131,43 @@ def test_every_readme_command_works_in_order_on_a_fresh_clone(tmp_path: Path) ->
             for command in commands(body):
                 run_shell(command, clone)
         elif lang == "python":
-            done = subprocess.run([sys.executable, "-c", body], cwd=clone, env=_env(clone),
-                                  capture_output=True, text=True, timeout=600)
-            assert done.returncode == 0, f"README Python block failed:\n{body}\n{done.stderr}"
+            run_python(body, clone)
+    return clone
+
+
+@pytest.mark.slow
+def test_every_readme_command_works_in_order_on_a_fresh_clone(toured: Path) -> None:
+    import json
+
+    summary = json.loads((toured / "runs" / "ex1b_law2b" / "summary.json").read_text())
+    assert summary["stop_reason"] == "converged" and summary["iterations"] == 27
+    assert (toured / "runs" / "paper" / "table.md").is_file()
+
+
+@pytest.mark.slow
+def test_every_runnable_block_of_the_guide_works_in_order_after_the_tour(toured: Path
+                                                                         ) -> None:
+    base = docs_dir(toured)
+    ran = 0
+    for page in nav_pages(toured):
+        for lang, body in runnable_blocks((base / page).read_text()):
+            where = f"{base.name}/{page}"
+            if lang == "bash":
+                for command in commands(body):
+                    run_shell(command, toured, where=where)
+            else:
+                run_python(body, toured, where=where)
+            ran += 1
+    assert ran > 0, "no block of the guide is marked runnable"
+
+
+def test_runnable_blocks_are_the_ones_marked_exactly_so() -> None:
+    text = ("```bash runnable\nilc-pin robots\n```\n"
+            "```bash\nilc-pin step c.yaml --session s\n```\n"
+            "````markdown\n```bash runnable\nshown, not run\n```\n````\n"
+            "```python runnable\nprint(1)\n```\n"
+            "```bash runnable-ish\nno\n```\n")
+    assert runnable_blocks(text) == [("bash", "ilc-pin robots\n"), ("python", "print(1)\n")]
 
 
 def test_the_command_parser_joins_continuations_and_drops_comments() -> None:
