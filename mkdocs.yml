@@ -1,6 +1,5 @@
 site_name: ilc_pin
 site_description: Iterative learning control for any URDF robot arm, on Pinocchio
-repo_name: ilc_pin
 docs_dir: docs
 site_dir: site
 strict: true
