@@ -69,7 +69,7 @@ nav:
       - The paper's examples: guide/paper.md
       - How ilc_pin reads the paper: paper-reading.md
       - Performance: guide/performance.md
-      - What is refused: guide/refused.md
+      - Input checks: guide/input-checks.md
       - Development: guide/development.md
   - Architecture: architecture.md
   - API reference:
