@@ -19,8 +19,8 @@ from ilc_pin.config.schema import (AfterValidator, Field, NonNegativeFloat, Plai
                                    PositiveFloat, PositiveInt, Section, SchemaError,
                                    section_validator)
 
-from ilc_pin.errors import ConfigError
 from ilc_pin.config.safe_yaml import YamlError, check_plain, format_loc, read_yaml_file
+from ilc_pin.errors import ConfigError, cut
 
 #: A config's `name` names its result folder runs/<name>: a plain file name, never a path.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,127}")
@@ -52,7 +52,7 @@ def _with_robot_name(data: dict[str, Any]) -> dict[str, Any]:
 def check_name(name: str) -> str:
     """`name` if it is a safe result folder name (NAME_PATTERN), else a ValueError."""
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
-        raise ValueError(f"name {name!r} is not allowed: it must be {NAME_RULE}")
+        raise ValueError(f"name {cut(repr(name))} is not allowed: it must be {NAME_RULE}")
     return name
 
 
@@ -790,8 +790,7 @@ def _unwrap(node: Any, tag: Any) -> Any:
 
 def _cut(value: Any, limit: int = 80) -> str:
     """repr of a value, cut to about `limit` characters (a 1 MB string is not echoed)."""
-    text = repr(value)
-    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+    return cut(repr(value), limit)
 
 
 def _describe(err: dict[str, Any]) -> str:
