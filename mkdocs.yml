@@ -64,6 +64,7 @@ nav:
       - Figures and the viewer: guide/viewer.md
       - Real robots: guide/real-robots.md
       - Measured trial formats: measured-data.md
+      - Measured logs and session folders: guide/measured-logs.md
       - MuJoCo: guide/mujoco.md
       - Sweeps: guide/sweeping.md
       - The paper's examples: guide/paper.md
