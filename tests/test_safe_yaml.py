@@ -32,7 +32,7 @@ def error(text: str, loader: type) -> str:
 
 def test_libyaml_is_used_when_pyyaml_has_it() -> None:
     assert yaml.__with_libyaml__, "this machine's PyYAML has libyaml; the C path is tested"
-    assert safe_yaml.LOADER is CStrictLoader and safe_yaml.DUMPER is yaml.CSafeDumper
+    assert safe_yaml.LOADER is CStrictLoader and safe_yaml.DUMPER.__mro__[1] is yaml.CSafeDumper
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
@@ -140,7 +140,7 @@ from ilc_pin.config import safe_yaml
 from ilc_pin.store import results
 from ilc_pin.config.sections import load_config
 assert safe_yaml.CStrictLoader is None and safe_yaml.LOADER is safe_yaml.StrictLoader
-assert safe_yaml.DUMPER is yaml.SafeDumper and results.SAFE_LOADER is yaml.SafeLoader
+assert safe_yaml.DUMPER.__mro__[1] is yaml.SafeDumper and results.SAFE_LOADER is yaml.SafeLoader
 assert safe_yaml.read_yaml("a: 1e-3") == {"a": 1e-3}
 try:
     safe_yaml.read_yaml("a: 1\\na: 2\\n")
@@ -183,3 +183,11 @@ def test_where_both_loaders_read_a_mutated_config_they_read_the_same_data(source
             read.append(YamlError)
     if YamlError not in read:
         assert read[0] == read[-1]
+
+
+@pytest.mark.parametrize("text", ["1e-4", "1E5", "-2.5e+3", "+1e0", "3e10"])
+def test_a_string_the_strict_loader_reads_as_a_float_is_written_quoted(text) -> None:
+    data = {"program": ["--noise", text], "value": float(text)}
+    written = dump_yaml(data)
+    assert read_yaml(written) == data  # the string stays a string, the float a float
+    assert f"'{text}'" in written

@@ -81,10 +81,10 @@ class StrictLoader(_Strict, yaml.SafeLoader):
                                for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
 
 
-StrictLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"))
+#: `1e-3` (no dot) is a float for the strict loaders, not a string as in YAML 1.1.
+EXPONENT_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$")
+StrictLoader.add_implicit_resolver("tag:yaml.org,2002:float", EXPONENT_FLOAT,
+                                   list("-+0123456789"))
 
 CStrictLoader: type | None = None
 if yaml.__with_libyaml__:
@@ -94,9 +94,23 @@ if yaml.__with_libyaml__:
         yaml_implicit_resolvers = {k: list(v)
                                    for k, v in StrictLoader.yaml_implicit_resolvers.items()}
 
+_BaseDumper: type = yaml.CSafeDumper if yaml.__with_libyaml__ else yaml.SafeDumper
+
+
+class StrictDumper(_BaseDumper):  # type: ignore[misc, valid-type]
+    """The dumper that knows the strict loaders' extra float form: a string such as
+    '1e-4' is written quoted, so that it reads back as the string it was."""
+
+    yaml_implicit_resolvers = {k: list(v)
+                               for k, v in _BaseDumper.yaml_implicit_resolvers.items()}
+
+
+StrictDumper.add_implicit_resolver("tag:yaml.org,2002:float", EXPONENT_FLOAT,
+                                   list("-+0123456789"))
+
 #: The fastest loader PyYAML has here, and the dumper alike.
 LOADER: type = CStrictLoader or StrictLoader
-DUMPER: type = yaml.CSafeDumper if yaml.__with_libyaml__ else yaml.SafeDumper
+DUMPER: type = StrictDumper
 
 
 def dump_yaml(data: Any) -> str:
