@@ -67,6 +67,7 @@ nav:
       - Measured logs and session folders: guide/measured-logs.md
       - MuJoCo: guide/mujoco.md
       - Sweeps: guide/sweeping.md
+      - Sweep files, limits and exit codes: guide/sweeps.md
       - The paper's examples: guide/paper.md
       - How ilc_pin reads the paper: paper-reading.md
       - Performance: guide/performance.md
