@@ -8,6 +8,7 @@ with the same kind of message.
 
 from __future__ import annotations
 
+import math
 import re
 import types
 import typing
@@ -18,8 +19,8 @@ from ilc_pin.config.schema import (AfterValidator, Field, NonNegativeFloat, Plai
                                    PositiveFloat, PositiveInt, Section, SchemaError,
                                    section_validator)
 
-from ilc_pin.errors import ConfigError
 from ilc_pin.config.safe_yaml import YamlError, check_plain, format_loc, read_yaml_file
+from ilc_pin.errors import ConfigError, cut
 
 #: A config's `name` names its result folder runs/<name>: a plain file name, never a path.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,127}")
@@ -28,15 +29,38 @@ NAME_RULE = ("a plain file name of at most 128 letters, digits, '.', '_', '+' an
              "names the result folder runs/<name>")
 
 
+ROBOT_PLACEHOLDER = "{robot}"
+"""In a config's `name`, replaced by the robot's short name (`robot_label`): a template's
+runs of two arms go into two folders (`name: "{robot}_joint_circle"`)."""
+
+
+def robot_label(source: str) -> str:
+    """A robot source's short name: a registry name as given, a URDF path's file stem;
+    characters a folder name cannot hold become '_'."""
+    stem = Path(source).stem if source.lower().endswith(".urdf") or "/" in source else source
+    return re.sub(r"[^A-Za-z0-9._+-]", "_", stem)[:64] or "robot"
+
+
+def _with_robot_name(data: dict[str, Any]) -> dict[str, Any]:
+    name, robot = data.get("name"), data.get("robot")
+    source = robot.get("source") if isinstance(robot, dict) else None
+    if not (isinstance(name, str) and ROBOT_PLACEHOLDER in name and isinstance(source, str)):
+        return data
+    return {**data, "name": name.replace(ROBOT_PLACEHOLDER, robot_label(source))}
+
+
 def check_name(name: str) -> str:
     """`name` if it is a safe result folder name (NAME_PATTERN), else a ValueError."""
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
-        raise ValueError(f"name {name!r} is not allowed: it must be {NAME_RULE}")
+        raise ValueError(f"name {cut(repr(name))} is not allowed: it must be {NAME_RULE}")
     return name
 
 
 MAX_SAMPLES = 10_000_000
 """At most this many samples N = T / dt per trial."""
+#: Longest sample period [s]: no arm is controlled at less than 1 Hz, and a longer dt
+#: overflows the friction's sub-step count (dt times its fastest rate).
+MAX_DT = 1.0
 
 
 def _rectangular(value: Any) -> Any:
@@ -248,7 +272,13 @@ class TimeCfg(Strict):
 
     @section_validator(mode="after")
     def _multiple(self) -> "TimeCfg":
+        if not self.dt <= MAX_DT:
+            raise ValueError(f"dt = {self.dt:g} s is longer than {MAX_DT:g} s; a sample "
+                             "period is the control loop's (1 ms to 10 ms on an arm)")
         n = self.T / self.dt
+        if not n >= 1:
+            raise ValueError(f"T = {self.T:g} s is shorter than dt = {self.dt:g} s; a trial "
+                             "has at least one sample: choose T = k * dt with k >= 1")
         if not n <= MAX_SAMPLES:
             raise ValueError(f"T / dt = {n:.3g} samples per trial; at most {MAX_SAMPLES:.0e} "
                              "(raise dt or shorten T)")
@@ -490,6 +520,8 @@ def _non_negative(value: Any) -> float | list[float]:
     if not values or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
                              for x in values):
         raise ValueError("expected a number or a list of numbers")
+    if not all(math.isfinite(x) for x in values):
+        raise ValueError("must be finite numbers (not nan or inf)")
     if min(values) < 0:
         raise ValueError("must be >= 0 (a standard deviation)")
     return [float(x) for x in values] if isinstance(value, list) else float(value)
@@ -658,7 +690,8 @@ class MeasurementCfg(Strict):
 
 
 class Config(Strict):
-    """A whole experiment. See configs/ for examples and README.md for every field."""
+    """A whole experiment. See configs/ for examples and docs/guide/configuration.md for every
+    field."""
 
     name: Annotated[str, PlainValidator(check_name)] | None = None
     description: str = ""
@@ -680,6 +713,11 @@ class Config(Strict):
     overrides: list[str] = []
     """The `PATH=VALUE` overrides this config was made with (`ilc-pin run --set`, sweep
     members): a record only, the values above already include them."""
+    chosen: dict[str, Any] | None = None
+    """Written by ilc-pin into a run's config.yaml: what each `auto` or unset value became
+    (q0, a task output's frame and axes, the PD gains; `Experiment.chosen`). A record
+    only: a config that carries it runs as if it were absent; copy a value into its
+    section to reuse it."""
 
     def resolved(self) -> dict[str, Any]:
         """The config with every default filled in, as plain data (written to config.yaml)."""
@@ -752,8 +790,7 @@ def _unwrap(node: Any, tag: Any) -> Any:
 
 def _cut(value: Any, limit: int = 80) -> str:
     """repr of a value, cut to about `limit` characters (a 1 MB string is not echoed)."""
-    text = repr(value)
-    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+    return cut(repr(value), limit)
 
 
 def _describe(err: dict[str, Any]) -> str:
@@ -831,6 +868,7 @@ def parse_config(data: Any, base_dir: Path | None = None, source: str = "config"
         check_plain(data)
     except YamlError as exc:
         raise ConfigError(f"{source}: {exc}") from None
+    data = _with_robot_name(data)
     try:
         cfg = Config.validate(data)
     except SchemaError as exc:

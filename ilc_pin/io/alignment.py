@@ -32,7 +32,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 from ilc_pin.config.sections import MeasurementCfg
-from ilc_pin.errors import MeasuredDataError
+from ilc_pin.errors import MeasuredDataError, cut
 from ilc_pin.io.measured import MeasuredLog
 from ilc_pin.io.signals import Butterworth, CubicSpline, correlate_valid, savgol_derivative
 
@@ -44,6 +44,16 @@ ANTIALIAS_ORDER = 4
 #: A gap between two log samples longer than this many median periods, inside the trial
 #: window, is an error: interpolating across it would invent the motion.
 MAX_GAP_PERIODS = 10
+#: A log whose median sample spacing is more than this many steps of the trial's grid is
+#: refused: the resampling would invent more than this many grid samples between two
+#: measured ones (a 5 Hz log for a 1 kHz trial; 100 Hz is the slowest for 1 kHz).
+MAX_SPACING_STEPS = 10
+#: A log may span at most this many times its sample count in median periods (pauses
+#: longer in total are refused: resampling them would cost more than the log itself).
+MAX_SPAN_FACTOR = 4
+#: Seconds of log kept on each side of the trial window (beyond max_delay) when a long
+#: log with a known start is cut to the trial: room for the filters' edge transients.
+CROP_MARGIN_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -98,11 +108,29 @@ def align(log_: MeasuredLog, t: np.ndarray, q_ref: np.ndarray, cfg: MeasurementC
         if a is not None and np.shape(a) != (len(t), nv):
             raise MeasuredDataError(f"{name} has shape {np.shape(a)}, expected ({len(t)}, {nv})")
     dT, t = float(t[1] - t[0]), t - t[0]
+    _check_rate(log_, dT)
+    try:  # overflow shows as non-finite results, checked in _align
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return _align(log_, t, dT, q_ref, cfg, command_t0, q_pred)
+    except (ValueError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError) as exc:
+        raise MeasuredDataError(
+            f"{_src(log_)}: the log cannot be resampled onto the trial's grid "
+            f"({cut(' '.join(str(exc).split()), 160)}); check its values and time stamps "
+            "(docs/measured-data.md).") from None
+
+
+def _align(log_: MeasuredLog, t: np.ndarray, dT: float, q_ref: np.ndarray,
+           cfg: MeasurementCfg, command_t0: float | None, q_pred: np.ndarray | None
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, Alignment]:
+    command_t0 = log_.command_t0 if command_t0 is None else command_t0
+    rate, first = log_.rate_hz, float(log_.t[0])
+    log_ = _cropped(log_, cfg, command_t0, float(t[-1]))
     origin = float(log_.t[0])  # computed in time since the first sample: Unix-time stamps
     local = dataclasses.replace(log_, t=log_.t - origin)  # keep their sub-microsecond detail
-    uniform = _Uniform(local, cfg, dT)
+    ahead = (origin - first) * rate  # the whole log's grid, continued into the cut log
+    phase = (np.ceil(ahead - 1e-9) - ahead) / rate
+    uniform = _Uniform(local, cfg, dT, rate, phase)
     target = q_ref if q_pred is None else q_pred
-    command_t0 = log_.command_t0 if command_t0 is None else command_t0
     s, delay, method = _locate(log_, uniform, target, t, cfg, command_t0)
     identified = method != "cross_correlation"
     shift = delay if cfg.compensate_delay else 0.0
@@ -112,10 +140,35 @@ def align(log_: MeasuredLog, t: np.ndarray, q_ref: np.ndarray, cfg: MeasurementC
     q = uniform.q(tau)
     v = uniform.v(tau)
     u = None if uniform.u is None else uniform.u(tau[:-1])
+    for name, a in (("q", q), ("v", v), ("u", u)):
+        if a is not None and not np.isfinite(a).all():
+            raise MeasuredDataError(
+                f"{_src(log_)}: the log's {name} resampled onto the trial's grid is "
+                "not finite (its values are too large or too irregular to interpolate); "
+                "check the logger's units and the samples.")
     residual = float(np.sqrt(np.mean((q - q_ref) ** 2)))
-    return q, v, u, Alignment(origin + s, delay, method, log_.rate_hz, uniform.velocity,
+    return q, v, u, Alignment(origin + s, delay, method, rate, uniform.velocity,
                               identified, bool(cfg.compensate_delay and identified),
                               uniform.antialias_hz, cfg.lowpass_hz, residual)
+
+
+def _cropped(log_: MeasuredLog, cfg: MeasurementCfg, command_t0: float | None,
+             T: float) -> MeasuredLog:
+    """The log cut to the trial window (start +- max_delay, then CROP_MARGIN_S more on each
+    side) when the start is known and the log is much longer: a long log then costs the
+    resampling no more than a short one. A start found by matching needs the whole log."""
+    start, method = _start(log_, cfg, command_t0)
+    if method == "cross_correlation":
+        return log_
+    margin = cfg.max_delay + max(CROP_MARGIN_S, 200.0 / log_.rate_hz)
+    lo = int(np.searchsorted(log_.t, start - margin)) - 1
+    hi = int(np.searchsorted(log_.t, start + T + margin)) + 1
+    lo, hi = max(lo, 0), min(hi, len(log_.t))
+    if hi - lo < 0.5 * len(log_.t) and hi - lo >= 2:
+        return dataclasses.replace(log_, t=log_.t[lo:hi], q=log_.q[lo:hi],
+                                   v=None if log_.v is None else log_.v[lo:hi],
+                                   u=None if log_.u is None else log_.u[lo:hi])
+    return log_
 
 
 def _locate(log_: MeasuredLog, uniform: "_Uniform", target: np.ndarray, t: np.ndarray,
@@ -150,7 +203,7 @@ def _start(log_: MeasuredLog, cfg: MeasurementCfg, command_t0: float | None
         return float(command_t0), "command_stamps"
     if cfg.start == "command_stamps":
         raise MeasuredDataError(
-            f"{log_.source}: measurement.start is 'command_stamps' but the log does not say when "
+            f"{_src(log_)}: measurement.start is 'command_stamps' but the log does not say when "
             "the command started (no command_t0); add it to the log (CSV: a first line "
             "'# command_t0: <log time [s]>', NPZ: an array command_t0), or set measurement.start "
             "to 'auto' (found from the motion) or to the start's log time [s]")
@@ -173,7 +226,7 @@ def _check_cover(log_: MeasuredLog, start: float, T: float, hint: str) -> None:
     parts = ([f"{early:.4g} s before its first sample"] if early > tol else []) + (
         [f"{late:.4g} s after its last sample"] if late > tol else [])
     raise MeasuredDataError(
-        f"{log_.source}: the log is shorter than the trial: it covers log time {_time(t0)} to "
+        f"{_src(log_)}: the log is shorter than the trial: it covers log time {_time(t0)} to "
         f"{_time(t1)} s ({t1 - t0:.4g} s), but the trial window is {_time(start)} to "
         f"{_time(start + T)} s "
         f"(T = {T:.4g} s){hint}; {' and '.join(parts)} missing. Record the whole trial, from "
@@ -185,6 +238,23 @@ def _time(x: float) -> str:
     return f"{x:.6f}".rstrip("0").rstrip(".")
 
 
+def _src(log_: MeasuredLog) -> str:
+    return cut(log_.source, 160)
+
+
+def _check_rate(log_: MeasuredLog, dT: float) -> None:
+    """MeasuredDataError if the log's median spacing exceeds MAX_SPACING_STEPS grid steps."""
+    spacing = 1.0 / log_.rate_hz
+    if spacing > MAX_SPACING_STEPS * dT * (1 + 1e-6):
+        raise MeasuredDataError(
+            f"{_src(log_)}: the log has {log_.rate_hz:.4g} samples per second (median "
+            f"spacing {spacing * 1e3:.4g} ms), too slow for the trial's grid of "
+            f"{1.0 / dT:.4g} Hz: a log may be at most {MAX_SPACING_STEPS} grid steps "
+            f"({MAX_SPACING_STEPS * dT * 1e3:.4g} ms) between samples, else the resampling "
+            f"invents the motion in between. Log at {1.0 / (MAX_SPACING_STEPS * dT):.4g} Hz "
+            "or faster (ideally at the controller's rate).")
+
+
 def _check_gaps(log_: MeasuredLog, t0: float, t1: float, origin: float) -> None:
     """MeasuredDataError if samples are missing for more than MAX_GAP_PERIODS inside [t0, t1]
     (log_.t, t0, t1 counted from `origin`, the log time of the first sample)."""
@@ -194,7 +264,7 @@ def _check_gaps(log_: MeasuredLog, t0: float, t1: float, origin: float) -> None:
     if inside.any():
         k = int(np.argmax(gaps * inside))
         raise MeasuredDataError(
-            f"{log_.source}: the log has no samples for {gaps[k]:.4g} s (about "
+            f"{_src(log_)}: the log has no samples for {gaps[k]:.4g} s (about "
             f"{gaps[k] / period - 1:.0f} samples at {log_.rate_hz:.4g} Hz) between log times "
             f"{_time(origin + log_.t[k])} and {_time(origin + log_.t[k + 1])} s, inside the "
             "trial; interpolating would invent the motion there. Record the trial again, or "
@@ -204,11 +274,21 @@ def _check_gaps(log_: MeasuredLog, t0: float, t1: float, origin: float) -> None:
 class _Uniform:
     """The log on a uniform grid at its median rate, filtered; read at any times by splines."""
 
-    def __init__(self, log_: MeasuredLog, cfg: MeasurementCfg, dT: float) -> None:
-        rate = log_.rate_hz
+    def __init__(self, log_: MeasuredLog, cfg: MeasurementCfg, dT: float,
+                 rate: float | None = None, phase: float = 0.0) -> None:
+        """rate [Hz]: the grid's rate (default: the log's median); phase [s]: the grid's
+        first time after the log's first sample (a cut log keeps the whole log's grid)."""
+        rate = log_.rate_hz if rate is None else rate
         self.h = 1.0 / rate
-        K = int(np.floor((log_.t[-1] - log_.t[0]) / self.h + 1e-9))
-        self.t = log_.t[0] + np.arange(K + 1) * self.h
+        K = int(np.floor((log_.t[-1] - log_.t[0] - phase) / self.h + 1e-9))
+        M = len(log_.t)
+        if K > MAX_SPAN_FACTOR * M:  # long pauses: the uniform grid would dwarf the log
+            raise MeasuredDataError(
+                f"{_src(log_)}: the log spans {log_.t[-1] - log_.t[0]:.6g} s, "
+                f"{K / M:.3g} times as long as its {M} samples at their median spacing "
+                f"({self.h * 1e3:.4g} ms) take: it has long pauses. Cut the log to the "
+                "trial (from just before the command starts to just after it ends).")
+        self.t = log_.t[0] + phase + np.arange(K + 1) * self.h
         cutoffs = []
         self.antialias_hz = None
         if 1.0 / dT < 0.99 * rate:
@@ -217,13 +297,13 @@ class _Uniform:
         if cfg.lowpass_hz is not None:
             if cfg.lowpass_hz >= 0.5 * rate:
                 raise MeasuredDataError(
-                    f"{log_.source}: measurement.lowpass_hz = {cfg.lowpass_hz} Hz is not below "
+                    f"{_src(log_)}: measurement.lowpass_hz = {cfg.lowpass_hz} Hz is not below "
                     f"the log's Nyquist frequency {0.5 * rate:.4g} Hz; choose a lower cut-off")
             cutoffs.append((cfg.lowpass_hz, cfg.lowpass_order))
         self.filters = [Butterworth(order, fc, rate) for fc, order in cutoffs]
         self.min_samples = max([3 * (2 * f.sections + 1) + 1 for f in self.filters] + [4])
         if len(self.t) < self.min_samples:
-            raise MeasuredDataError(f"{log_.source}: only {len(log_.t)} samples; the log needs "
+            raise MeasuredDataError(f"{_src(log_)}: only {len(log_.t)} samples; the log needs "
                                     f"at least {self.min_samples} to be resampled")
         qg = self._filtered(log_.t, log_.q)
         self.q = CubicSpline(self.t, qg)
@@ -240,14 +320,14 @@ class _Uniform:
     def _velocity(self, log_: MeasuredLog, cfg: MeasurementCfg, qg: np.ndarray
                   ) -> tuple[CubicSpline, str]:
         if cfg.velocity == "measured" and log_.v is None:
-            raise MeasuredDataError(f"{log_.source}: measurement.velocity is 'measured' but the "
+            raise MeasuredDataError(f"{_src(log_)}: measurement.velocity is 'measured' but the "
                                     "log has no velocities; set it to 'estimate' or 'auto'")
         if log_.v is not None and cfg.velocity != "estimate":
             return CubicSpline(self.t, self._filtered(log_.t, log_.v)), "measured"
         d = cfg.differentiator
         n = max(int(round(d.window / self.h)) // 2 * 2 + 1, d.order + 1 + d.order % 2)
         if n > len(qg):
-            raise MeasuredDataError(f"{log_.source}: the differentiator window ({n} samples) is "
+            raise MeasuredDataError(f"{_src(log_)}: the differentiator window ({n} samples) is "
                                     f"longer than the log ({len(qg)} samples); shorten "
                                     "measurement.differentiator.window")
         vg = savgol_derivative(qg, n, d.order, self.h)

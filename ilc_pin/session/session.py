@@ -38,35 +38,46 @@ import io
 import json
 import logging
 import os
+import re
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 import pinocchio as pin
-import yaml
 
-from ilc_pin.store import results
-from ilc_pin.sim.channel import robot_gains
+from ilc_pin import safe_fs
+from ilc_pin.config.safe_yaml import YamlError, dump_yaml, read_yaml
 from ilc_pin.config.sections import Config, load_config, parse_config
-from ilc_pin.errors import IlcError, LinearizationError, ResultsError
+from ilc_pin.errors import IlcError, LinearizationError, ResultsError, cut
 from ilc_pin.experiment import Experiment, build_experiment
-from ilc_pin.store.linearization_cache import LinearizationCache
-from ilc_pin.store.lock import folder_lock
 from ilc_pin.session.safety import SafetyGate, Verdict, start_error
 from ilc_pin.session.sources import MeasuredTrials
+from ilc_pin.session.state import (
+    FORMAT,
+    LEGACY_FORMATS,
+    SESSION_FILE,
+    SessionError,
+    check_commands,
+    check_config_file,
+    check_state,
+    read_regular,
+    read_state,
+    sha256_bytes,
+)
+from ilc_pin.sim.channel import robot_gains
+from ilc_pin.store import results
+from ilc_pin.store.linearization_cache import LinearizationCache
+from ilc_pin.store.lock import folder_lock
 from ilc_pin.trial import Trial
+
+__all__ = ["FORMAT", "SESSION_FILE", "Session", "SessionError", "StepResult", "load_session",
+           "recover"]
 
 log = logging.getLogger(__name__)
 
-SESSION_FILE = "session.json"
 PENDING = ".pending"
-FORMAT = "ilc_pin session 1"
-
-
-class SessionError(IlcError):
-    """A session folder cannot be used as asked (another config, not started, stopped)."""
 
 
 @dataclass
@@ -163,25 +174,44 @@ def _alignment_text(a: dict[str, Any]) -> str:
 
 class _Transaction:
     """Files staged under DIR/.pending/<relative path>; `commit` writes the manifest (the
-    commit point) and moves them into place; `recover` finishes or discards one."""
+    commit point) and moves them into place; `recover` finishes or discards one. Used as a
+    context manager: an error (an Exception) before the commit discards the staged files."""
 
     def __init__(self, directory: Path) -> None:
         self.dir = directory
         self.stage = directory / PENDING
-        if self.stage.exists():
-            shutil.rmtree(self.stage)
-        self.stage.mkdir(parents=True)
+        safe_fs.remove(self.stage, directory)  # a link there goes itself, not its target
+        safe_fs.folders(directory, self.stage)
         self.ops: list[list[str]] = []
+        self.committed = False
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, *_: object) -> None:
+        # an error discards the staged files; an interruption (Ctrl-C) leaves them for
+        # `recover`, as a kill would
+        if kind is not None and issubclass(kind, Exception) and not self.committed and \
+                not (self.stage / "manifest.json").exists():
+            shutil.rmtree(self.stage, ignore_errors=True)
 
     def path(self, rel: str) -> Path:
-        """Where to stage the file that will be DIR/rel (its folder exists)."""
+        """Where to stage the file that will be DIR/rel (its folder exists, real folders
+        only; its final place is checked for links before anything is staged)."""
+        try:
+            safe_fs.folders(self.dir, (self.dir / rel).parent, create=False,
+                            action="write into")
+            safe_fs.refuse_link(self.dir / rel)
+        except ResultsError:  # nothing is committed: leave the folder as it was
+            safe_fs.remove(self.stage, self.dir)
+            raise
         self.ops.append(["move", rel])
         p = self.stage / rel
-        p.parent.mkdir(parents=True, exist_ok=True)
+        safe_fs.folders(self.stage, p.parent)
         return p
 
     def write_bytes(self, rel: str, data: bytes) -> None:
-        with open(self.path(rel), "wb") as f:
+        with safe_fs.open_write(self.path(rel), self.stage) as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
@@ -192,50 +222,85 @@ class _Transaction:
         self.write_bytes(rel, buf.getvalue())
 
     def copy(self, rel: str, source: Path) -> None:
+        """Stage a copy of a measured file (opened only as a regular file) or bag folder."""
+        from ilc_pin.io.measured import open_regular
+
         dst = self.path(rel)
         if source.is_dir():
             shutil.copytree(source, dst)
-        else:
-            shutil.copyfile(source, dst)
+            return
+        with open_regular(source, str(source)) as f, open(dst, "xb") as out:
+            shutil.copyfileobj(f, out)
+            out.flush()
+            os.fsync(out.fileno())
 
     def delete(self, rel: str) -> None:
         self.ops.append(["delete", rel])
 
     def commit(self) -> None:
         results.write_json(self.stage / "manifest.json", {"ops": self.ops})
+        self.committed = True
         _apply(self.dir)
+
+
+#: The files and folders a step may move into place or delete (relative to the session).
+_STEP_FILES = re.compile(r"(config\.yaml|summary\.json|session\.json|command(_[\w.+-]+hz)?"
+                         r"\.(npz|csv)|commands/command_\d{4,}\.(npz|csv)|trials/trial_\d{4,}\.npz"
+                         r"|measured/trial_\d{4,}(\.\w+)?|cache/[\w.-]+\.npz)")
+
+
+def _manifest_ops(directory: Path) -> list[tuple[str, str]]:
+    """The operations of a committed step, checked: each a move or delete of a file a step
+    writes, inside the session (a damaged or edited manifest is refused, not obeyed)."""
+    path = directory / PENDING / "manifest.json"
+    fix = (f"the unfinished step in {directory / PENDING} cannot be completed; move that "
+           "folder away (the session is then as before that step) and record the trial "
+           "again")
+    try:
+        ops = json.loads(read_regular(path, fix, 1 << 20).decode())["ops"]
+    except (ValueError, UnicodeDecodeError, KeyError, TypeError):
+        raise SessionError(f"{path} is damaged: {fix}") from None
+    if not isinstance(ops, list) or not all(
+            isinstance(op, list) and len(op) == 2 and op[0] in ("move", "delete")
+            and isinstance(op[1], str) and _STEP_FILES.fullmatch(op[1]) for op in ops):
+        raise SessionError(f"{path} lists operations a step does not make: {fix}")
+    return [(op, rel) for op, rel in ops]
 
 
 def _apply(directory: Path) -> None:
     stage = directory / PENDING
-    ops = json.loads((stage / "manifest.json").read_text())["ops"]
+    ops = _manifest_ops(directory)
     for op, rel in ops:
+        if Path(rel).is_absolute() or ".." in Path(rel).parts:
+            raise ResultsError(f"{stage / 'manifest.json'} names {safe_fs.shown(rel)}, a "
+                               "path outside the session folder; the session is damaged: "
+                               f"remove {stage} to discard the unfinished step")
         src, dst = stage / rel, directory / rel
         if op == "delete":
-            if dst.is_dir():
-                shutil.rmtree(dst)
-            else:
-                dst.unlink(missing_ok=True)
+            safe_fs.remove(dst, directory)  # a link itself, never what it points to
             continue
-        if not src.exists():  # moved before an interruption
+        if not os.path.lexists(src):  # moved before an interruption
             continue
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        if dst.is_dir():
+        safe_fs.folders(directory, dst.parent)  # DIR/commands -> elsewhere is refused
+        if os.path.isdir(dst) and not os.path.islink(dst):
             shutil.rmtree(dst)
-        os.replace(src, dst)
+        os.replace(src, dst)  # replaces the name: a link there is replaced, not followed
     (stage / "manifest.json").unlink()
-    shutil.rmtree(stage, ignore_errors=True)
+    safe_fs.remove(stage, directory)
 
 
 def recover(directory: Path) -> None:
     """Finish a committed step (its manifest exists) or discard an uncommitted one."""
     stage = Path(directory) / PENDING
+    if os.path.islink(stage):  # never take (or move) files from where a link points
+        log.warning("removing the link %s: a step stages its files in a real folder", stage)
+        os.unlink(stage)
     if (stage / "manifest.json").is_file():
         log.warning("finishing the interrupted step in %s", directory)
         _apply(Path(directory))
-    elif stage.exists():
+    elif os.path.lexists(stage):
         log.warning("discarding the unfinished step in %s", directory)
-        shutil.rmtree(stage)
+        safe_fs.remove(stage, directory)
 
 
 # ---- the session ----------------------------------------------------------------------
@@ -263,17 +328,22 @@ class Session:
     # ---- state on disk -----------------------------------------------------------------
     def _state(self) -> dict[str, Any] | None:
         path = self.dir / SESSION_FILE
-        if not path.is_file():
+        if not os.path.lexists(path):
             if (self.dir / "config.yaml").is_file():
                 raise SessionError(f"{self.dir} is a result folder of `ilc-pin run`, not a "
                                    "session; give a new folder to --session (a finished run "
                                    "can seed one with --seed)")
             return None
+        state = check_state(self.dir, read_state(self.dir), self.config.channel.type)
+        text = check_config_file(self.dir, state).decode()
         try:
-            state = json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
-            raise SessionError(f"cannot read {path}: {exc}") from exc
-        stored = yaml.safe_load((self.dir / "config.yaml").read_text())
+            stored = read_yaml(text)  # bounded: no alias bombs, no deep nesting
+        except YamlError:
+            stored = None
+        if not isinstance(stored, dict):
+            raise SessionError(f"{self.dir / 'config.yaml'} is not a config (a YAML mapping): "
+                               "restore the session's config.yaml, or start a new session in "
+                               "another folder")
         if stored != self.resolved:
             diff = sorted(k for k in set(stored) | set(self.resolved)
                           if stored.get(k) != self.resolved.get(k))
@@ -281,11 +351,23 @@ class Session:
                 f"{self.dir} is a session of another config (config.yaml differs in "
                 f"{', '.join(diff)}); continue it with the config it was started with, or "
                 "start a new session in another folder")
+        check_commands(self.dir, state, (self.config.time.N, self.nv))
         return state
 
     def _trials(self, state: dict[str, Any]) -> list[Trial]:
-        return [results.read_trial(results.trial_path(self.dir, i))
-                for i in range(len(state["trials"]))]
+        runner = self.experiment.runner
+        shape = results.TrialShape(self.config.time.N, t=runner.t)
+        trials = []
+        for i in range(len(state["trials"])):
+            path = results.trial_path(self.dir, i)
+            try:
+                trials.append(results.read_trial(path, i, shape, source="this session"))
+            except ResultsError as exc:
+                why = str(exc).split(". It is damaged")[0]
+                raise SessionError(f"{cut(why, 400)}; the session in {cut(self.dir, 160)} is "
+                                   "damaged: restore the folder from a backup, or start a "
+                                   "new session in another folder") from None
+        return trials
 
     def _u_of_command(self, i: int) -> np.ndarray:
         with np.load(self.dir / "commands" / f"command_{i:04d}.npz") as z:
@@ -293,7 +375,7 @@ class Session:
 
     # ---- commands ----------------------------------------------------------------------
     def command_arrays(self, u_ff: np.ndarray, iteration: int) -> dict[str, Any]:
-        """The arrays of command.npz for learned signal u_ff (see the README)."""
+        """The arrays of command.npz for learned signal u_ff (docs/guide/real-robots.md)."""
         ex, runner = self.experiment, self.experiment.runner
         nv, m = self.nv, ex.output.m
         Kp, Kv = robot_gains(self.config, nv, ex.feedback)
@@ -332,13 +414,18 @@ class Session:
         return buf.getvalue().encode()
 
     def _stage_command(self, tx: _Transaction, u_ff: np.ndarray, iteration: int,
-                       rate_hz: float | None) -> list[Path]:
+                       rate_hz: float | None) -> tuple[list[Path], str]:
+        """Stage the command for trial `iteration` (its archive, CSV, the copies to play);
+        returns the extra files and the archive's sha256 (kept in session.json)."""
         arrays = self.command_arrays(u_ff, iteration)
         base = f"commands/command_{iteration:04d}"
-        tx.write_npz(base + ".npz", arrays)
-        tx.write_bytes(base + ".csv", self._csv(arrays))
-        tx.write_npz("command.npz", arrays)
-        tx.write_bytes("command.csv", self._csv(arrays))
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        data, csv = buf.getvalue(), self._csv(arrays)
+        tx.write_bytes(base + ".npz", data)
+        tx.write_bytes(base + ".csv", csv)
+        tx.write_bytes("command.npz", data)  # the same bytes: the hash names both
+        tx.write_bytes("command.csv", csv)
         extra = [self.dir / "command.csv"]
         if rate_hz is not None:
             res = self.resampled(arrays, rate_hz)
@@ -346,7 +433,7 @@ class Session:
             tx.write_npz(name + ".npz", res)
             tx.write_bytes(name + ".csv", self._csv(res))
             extra += [self.dir / (name + ".npz"), self.dir / (name + ".csv")]
-        return extra
+        return extra, sha256_bytes(data)
 
     def _summary(self, trials: list[Trial], reason: str) -> dict[str, Any]:
         if not trials:
@@ -387,14 +474,15 @@ class Session:
 
     # ---- the steps -----------------------------------------------------------------------
     def step(self, measured: str | Path | Any | None = None, *, seed: str | Path | None = None,
-             clip: bool = False, force_next: bool = False, rate_hz: float | None = None
-             ) -> StepResult:
+             clip: bool = False, force_next: bool = False, rate_hz: float | None = None,
+             max_log_mb: float | None = None) -> StepResult:
         """Without `measured`: write the first command (zero, learning.initial_u_ff, or the
         best feedforward of the finished run `seed`); on a started session, report the
         pending command (with force_next after the stop rule fired: write the next one).
         With `measured` (a file or a `MeasuredLog`): record it as the trial of the pending
         command, learn, and write the next command unless the stop rule says stop
-        (force_next writes one anyway). Refused by the safety gate: nothing is written."""
+        (force_next writes one anyway). Refused by the safety gate: nothing is written.
+        max_log_mb: the measured log's size budget [MB] (None: measured.MAX_LOG_MB)."""
         self.dir.mkdir(parents=True, exist_ok=True)
         with folder_lock(self.dir, "step"):
             recover(self.dir)
@@ -402,7 +490,7 @@ class Session:
                 return self._start(seed, clip, force_next, rate_hz)
             if seed is not None:
                 raise SessionError("--seed starts a session; give it without --measured")
-            return self._record(measured, clip, force_next, rate_hz)
+            return self._record(measured, clip, force_next, rate_hz, max_log_mb)
 
     def _start(self, seed: str | Path | None, clip: bool, force_next: bool,
                rate_hz: float | None) -> StepResult:
@@ -434,33 +522,45 @@ class Session:
         res = StepResult(self.dir, verdict=verdict, iteration=0, source=source)
         if u is None:
             return res
-        state = {"format": FORMAT, "channel": self.config.channel.type, "pending": 0,
-                 "stop_reason": None, "trials": [],
-                 "commands": [{"iteration": 0, "phase": self.loop.phases[0].name,
-                               "file": "commands/command_0000.npz", "source": source,
-                               "safety": verdict.to_dict()}]}
-        tx = _Transaction(self.dir)
-        results.write_config(tx.stage, self.resolved)
-        tx.ops.append(["move", "config.yaml"])
-        res.extra_files = self._stage_command(tx, u, 0, rate_hz)
-        results.write_json(tx.path("summary.json"), self._summary([], "running"))
-        results.write_json(tx.path(SESSION_FILE), state)
-        self._stage_cache(tx)
-        tx.commit()
+        config = dump_yaml(self.resolved).encode()
+        with _Transaction(self.dir) as tx:
+            tx.write_bytes("config.yaml", config)
+            res.extra_files, sha = self._stage_command(tx, u, 0, rate_hz)
+            state = {"format": FORMAT, "channel": self.config.channel.type, "pending": 0,
+                     "stop_reason": None, "config_sha256": sha256_bytes(config), "trials": [],
+                     "commands": [{"iteration": 0, "phase": self.loop.phases[0].name,
+                                   "file": "commands/command_0000.npz", "source": source,
+                                   "safety": verdict.to_dict(), "sha256": sha}]}
+            results.write_json(tx.path("summary.json"), self._summary([], "running"))
+            results.write_json(tx.path(SESSION_FILE), state)
+            self._stage_cache(tx)
+            tx.commit()
         res.command = self.dir / "command.npz"
         return res
 
-    def _read_log(self, measured: str | Path | Any) -> tuple[Any, str | None, str]:
-        from ilc_pin.io.measured import file_digest, read_measured
+    def _read_log(self, measured: str | Path | Any, max_log_mb: float | None
+                  ) -> tuple[Any, str | None, str]:
+        from ilc_pin.io.measured import MAX_LOG_MB, file_digest, read_measured
 
         if isinstance(measured, (str, Path)):
             path = Path(measured)
-            log_ = read_measured(path, self.names, self.config.measurement.topic)
+            link = safe_fs.links_below(self.dir, path)
+            if link is not None:  # e.g. DIR/robot/trial_0003.csv left as a link
+                from ilc_pin.errors import MeasuredDataError
+
+                raise MeasuredDataError(
+                    f"{safe_fs.shown(path)} is inside the session folder {safe_fs.shown(self.dir)}"
+                    f" but {safe_fs.shown(link)} is a symbolic link; a measured file in a "
+                    "session or result folder must be a real file there (ilc-pin never "
+                    "follows links in its folders): copy the log itself there, or give its "
+                    "real path outside the folder")
+            log_ = read_measured(path, self.names, self.config.measurement.topic,
+                                 MAX_LOG_MB if max_log_mb is None else max_log_mb)
             return log_, file_digest(path), path.name
         return measured, None, str(getattr(measured, "source", "log"))
 
     def _record(self, measured: str | Path | Any, clip: bool, force_next: bool,
-                rate_hz: float | None) -> StepResult:
+                rate_hz: float | None, max_log_mb: float | None = None) -> StepResult:
         from ilc_pin.errors import MeasuredDataError
 
         state = self._state()
@@ -474,7 +574,7 @@ class Session:
                                f"({state.get('stop_reason')}) and wrote no command, so there "
                                "is no trial to record; `ilc-pin step CONFIG --session DIR "
                                "--force-next` writes one")
-        log_, digest, name = self._read_log(measured)
+        log_, digest, name = self._read_log(measured, max_log_mb)
         for entry in state["trials"]:
             if digest is not None and entry["measured"].get("sha256") == digest:
                 raise MeasuredDataError(
@@ -544,34 +644,50 @@ class Session:
             if u_next is None:
                 return res  # refused: nothing written
         iteration = len(trials)
-        tx = _Transaction(self.dir)
-        if recorded:
-            measured, copy, *_ = recorded
-            results.write_trial(tx.stage, last)
-            tx.ops.append(["move", f"trials/trial_{last.index:04d}.npz"])
-            if copy is not None:
-                tx.copy(copy, Path(measured))
-        commands = list(state["commands"])
-        if u_next is not None:
-            res.extra_files = self._stage_command(tx, u_next, iteration, rate_hz)
-            commands.append({"iteration": iteration, "phase": phase,
-                             "file": f"commands/command_{iteration:04d}.npz",
-                             "source": "update" + (" (forced)" if reason else ""),
-                             "safety": res.verdict.to_dict() if res.verdict else None})
-            res.command, res.iteration, res.source = (self.dir / "command.npz", iteration,
-                                                      "forced" if reason else None)
-        else:
-            for rel in ("command.npz", "command.csv"):
-                tx.delete(rel)
-        stop = None if u_next is not None else reason
-        state = dict(state, commands=commands, pending=iteration if u_next is not None else None,
-                     stop_reason=stop)
-        results.write_json(tx.path("summary.json"),
-                           self._summary(trials, stop or "running"))
-        results.write_json(tx.path(SESSION_FILE), state)
-        self._stage_cache(tx)
-        tx.commit()
+        state = self._upgraded(state)
+        with _Transaction(self.dir) as tx:
+            if recorded:
+                measured, copy, *_ = recorded
+                results.write_trial(tx.stage, last)
+                tx.ops.append(["move", f"trials/trial_{last.index:04d}.npz"])
+                if copy is not None:
+                    tx.copy(copy, Path(measured))
+            commands = list(state["commands"])
+            if u_next is not None:
+                res.extra_files, sha = self._stage_command(tx, u_next, iteration, rate_hz)
+                commands.append({"iteration": iteration, "phase": phase,
+                                 "file": f"commands/command_{iteration:04d}.npz",
+                                 "source": "update" + (" (forced)" if reason else ""),
+                                 "safety": res.verdict.to_dict() if res.verdict else None,
+                                 "sha256": sha})
+                res.command, res.iteration, res.source = (self.dir / "command.npz", iteration,
+                                                          "forced" if reason else None)
+            else:
+                for rel in ("command.npz", "command.csv"):
+                    tx.delete(rel)
+            stop = None if u_next is not None else reason
+            state = dict(state, commands=commands,
+                         pending=iteration if u_next is not None else None, stop_reason=stop)
+            results.write_json(tx.path("summary.json"),
+                               self._summary(trials, stop or "running"))
+            results.write_json(tx.path(SESSION_FILE), state)
+            self._stage_cache(tx)
+            tx.commit()
         return res
+
+    def _upgraded(self, state: dict[str, Any]) -> dict[str, Any]:
+        """A legacy (format 1) state with the hashes of its config.yaml and command files as
+        they are now (checked for structure by `_state`): the session's format 2."""
+        if state["format"] not in LEGACY_FORMATS:
+            return state
+        log.warning("%s: a session of format %r; recording the hashes of its config.yaml and "
+                    "command files as they are now (format %r)", self.dir, state["format"],
+                    FORMAT)
+        config = read_regular(self.dir / "config.yaml", "")
+        commands = [dict(c, sha256=sha256_bytes(read_regular(self.dir / c["file"], "")))
+                    for c in state["commands"]]
+        return dict(state, format=FORMAT, config_sha256=sha256_bytes(config),
+                    commands=commands)
 
     def _stage_cache(self, tx: _Transaction) -> None:
         """The frozen linearizations computed (not read) when this session was opened."""
@@ -581,8 +697,13 @@ class Session:
 
 
 def load_session(directory: str | Path) -> dict[str, Any]:
-    """session.json of a session folder (ResultsError if there is none)."""
+    """session.json of a session folder (ResultsError if there is none, SessionError if
+    it is not a readable JSON object)."""
     path = Path(directory) / SESSION_FILE
     if not path.is_file():
         raise ResultsError(f"{directory} is not a learning session (no {SESSION_FILE})")
-    return dict(json.loads(path.read_text()))
+    state = read_state(Path(directory))
+    if not isinstance(state, dict):
+        raise SessionError(f"{cut(path, 160)} holds a JSON {type(state).__name__}, not a "
+                           "session")
+    return state

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from ilc_pin.safe_fs import links_below
 from ilc_pin._version import __version__
 from ilc_pin.learning.base import LearnerModel
 from ilc_pin.learning.linearization import Linearization
@@ -69,6 +70,10 @@ class LinearizationCache:
         import zipfile  # here: a run without a session never needs it (start-up time)
 
         path = self.dir / file_name(key)
+        if links_below(self.dir, path) is not None:  # never read through a link in a session
+            log.warning("the cached linearization %s is reached through a symbolic link; "
+                        "not reading it", path)
+            return None
         if not path.is_file():
             return None
         try:

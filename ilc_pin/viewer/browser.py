@@ -55,8 +55,9 @@ def screenshot_page(html_path: str | Path, png_path: str | Path, t: float | None
     """Open an exported replay page and save a PNG at trial time t [s] of `iteration`."""
     from playwright.sync_api import sync_playwright
 
-    png_path = Path(png_path)
-    png_path.parent.mkdir(parents=True, exist_ok=True)
+    from ilc_pin.safe_fs import check_path, write_bytes
+
+    png_path = check_path(Path(png_path))  # a link at png_path is refused, never followed
     with sync_playwright() as p:
         browser = launch(p)
         try:
@@ -65,7 +66,7 @@ def screenshot_page(html_path: str | Path, png_path: str | Path, t: float | None
             page.goto(Path(html_path).resolve().as_uri())
             wait_ready(page)
             seek(page, 0.0 if t is None else t, iteration)
-            page.screenshot(path=str(png_path))
+            write_bytes(png_path, page.screenshot(), fsync=False)  # atomic, not through a link
         finally:
             browser.close()
     return png_path
