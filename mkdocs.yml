@@ -62,6 +62,7 @@ nav:
       - Norm-optimal ILC and the check: guide/learning.md
       - Results on disk: guide/results.md
       - Figures and the viewer: guide/viewer.md
+      - The replay page: guide/viewing.md
       - Real robots: guide/real-robots.md
       - Measured trial formats: measured-data.md
       - Measured logs and session folders: guide/measured-logs.md

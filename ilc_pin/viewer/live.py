@@ -64,6 +64,20 @@ def loopback_origin(origin: str | None) -> bool:
         return False
 
 
+class _Server(ThreadingHTTPServer):
+    daemon_threads = True
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        """A browser tab closed mid-answer is not an error worth a traceback."""
+        import sys
+
+        exc = sys.exc_info()[1]
+        if isinstance(exc, ConnectionError):
+            log.debug("client %s went away: %s", client_address, exc)
+        else:
+            log.warning("error answering %s", client_address, exc_info=True)
+
+
 class LiveServer:
     """Serves `feed` on 127.0.0.1: port, or the next free one (0: any free port).
     `start()` returns at once; `stop()` (or `with`) shuts it down."""
@@ -84,14 +98,12 @@ class LiveServer:
     def url(self) -> str:
         return f"http://{HOST}:{self.port}/"
 
-    def _bind(self, port: int) -> ThreadingHTTPServer:
+    def _bind(self, port: int) -> _Server:
         handler = _handler(self)
         last: OSError | None = None
         for p in ([0] if port == 0 else range(port, min(port + PORT_TRIES, 65536))):
             try:
-                httpd = ThreadingHTTPServer((HOST, p), handler)
-                httpd.daemon_threads = True
-                return httpd
+                return _Server((HOST, p), handler)
             except OSError as exc:
                 if exc.errno != errno.EADDRINUSE:
                     raise ViewerError(f"cannot listen on {HOST}:{p}: {exc.strerror}") from exc
