@@ -9,6 +9,7 @@ kinematics; controls are clicked as a user would; plots are checked on their can
 from __future__ import annotations
 
 import io
+import json
 import os
 import shutil
 import time
@@ -305,3 +306,28 @@ def test_a_live_page_shows_a_new_trial_within_a_second_and_says_why_the_run_stop
     finally:
         view.stop()
     assert view.proc.returncode is not None
+
+
+def test_a_session_page_gives_the_safety_verdict_of_the_shown_command(
+        made_run: Any, open_page: Any, tmp_path: Path) -> None:
+    run = Path(shutil.copytree(made_run("planar_joint"), tmp_path / "session"))
+    # as safety.Verdict.to_dict writes them: a clipped command names what it broke unclipped
+    clipped = {"ok": True, "violations": [{"text": "joint1 torque 80 N m > 50 N m"}],
+               "clipped": ["u_ff joint1 to 50 N m"], "scale": 1.0}
+    refused = {"ok": False, "violations": [{"text": "joint2 speed 9 rad/s > 5 rad/s"}],
+               "clipped": [], "scale": 1.0}
+    (run / "session.json").write_text(json.dumps({"commands": [
+        {"iteration": 0, "source": "zero", "safety": None},
+        {"iteration": 1, "source": "update", "safety": clipped},
+        {"iteration": 3, "source": "update", "safety": refused}]}))
+    out = viewer.export_html(run, tmp_path / "session.html", iterations="all")
+    page = open_page(out.as_uri(), offline=True, size=(1200, 760))
+    browser.wait_ready(page)
+    expected = {0: "command for trial 0: zero, no safety check",
+                1: "command for trial 1: clipped: u_ff joint1 to 50 N m",
+                2: "command for trial 2: no safety record",
+                3: "command for trial 3: REFUSED: joint2 speed 9 rad/s > 5 rad/s"}
+    for iteration, text in expected.items():
+        browser.seek(page, 0.1, iteration)
+        assert page.inner_text("#verdict") == text
+    assert "(session, joint space" in page.inner_text("#title")
