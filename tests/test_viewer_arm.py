@@ -82,3 +82,17 @@ def test_a_box_arm_is_meshed_at_its_urdf_size_in_its_urdf_colours() -> None:
         atol=1e-6)]
     assert sorted(tuple(m["color"]) for m in boxes) == [(0.15, 0.4, 0.8, 1.0),
                                                         (0.9, 0.45, 0.1, 1.0)]
+
+
+def test_the_decimated_arm_is_kept_in_the_cache_and_a_damaged_entry_is_rebuilt(
+        tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("ILC_PIN_CACHE", str(tmp_path / "cache"))
+    robot = _robot("planar_2link")
+    first = parts(robot)
+    (entry,) = (tmp_path / "cache" / "viewer").glob("arm_*.json")
+    again = parts(robot)
+    assert again["meshes"] == first["meshes"] and again["parts"] == first["parts"]
+    entry.write_text("{ not json")
+    rebuilt = parts(robot)
+    assert rebuilt["meshes"] == first["meshes"]
+    assert entry.read_text().startswith("{\"meshes\"")

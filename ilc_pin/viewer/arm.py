@@ -90,8 +90,21 @@ class Mesh:
 
 def parts(robot: Robot, budget: int = FACE_BUDGET) -> dict[str, Any]:
     """The arm's visual parts: {"meshes": [...], "parts": [{joint, placement, scale,
-    meshes: [ids]}]}; a mesh file used by several parts is sent once."""
+    meshes: [ids]}], "faces": n, "corners": [(joint, (8, 3))]}; a mesh file used by several
+    parts is sent once. The result is kept in the user's cache folder (`cache.cache_root()`,
+    viewer/), keyed by the parts and their files' contents: reading and decimating UR5's
+    Collada files takes seconds, a cached arm milliseconds."""
     geom = robot.visual_model()
+    key = _cache_key(geom, budget)
+    cached = _cached(key)
+    if cached is not None:
+        return cached
+    drawn = _parts(geom, budget)
+    _store(key, drawn)
+    return drawn
+
+
+def _parts(geom: pin.GeometryModel, budget: int) -> dict[str, Any]:
     loaded: dict[str, list[Mesh]] = {}
     objects = []
     for obj in geom.geometryObjects:
@@ -135,6 +148,58 @@ def outline(robot: Robot, corners: list[tuple[int, np.ndarray]], q: np.ndarray) 
     pin.forwardKinematics(robot.model, data, q)
     out = [c @ data.oMi[j].rotation.T + data.oMi[j].translation for j, c in corners]
     return np.vstack(out) if out else np.zeros((0, 3))
+
+
+CACHE_VERSION = "viewer-arm 1"
+
+
+def _cache_key(geom: pin.GeometryModel, budget: int) -> str:
+    import hashlib
+
+    h = hashlib.sha256(f"{CACHE_VERSION} {budget} {MIN_PART_FACES}".encode())
+    for obj in geom.geometryObjects:
+        h.update(repr((obj.name, int(obj.parentJoint), matrix(obj.placement),
+                       list(map(float, obj.meshScale)), list(map(float, obj.meshColor)),
+                       _key(obj))).encode())
+        if obj.meshPath and not _primitive(obj.geometry):
+            try:
+                h.update(open(obj.meshPath, "rb").read())
+            except OSError:
+                h.update(b"unreadable")
+    return h.hexdigest()[:32]
+
+
+def _cache_file(key: str) -> "Any":
+    from ilc_pin.cache import cache_root
+
+    return cache_root() / "viewer" / f"arm_{key}.json"
+
+
+def _cached(key: str) -> dict[str, Any] | None:
+    import json
+
+    try:
+        data = json.loads(_cache_file(key).read_text())
+        data["corners"] = [(int(j), np.asarray(c, float)) for j, c in data["corners"]]
+        return data  # type: ignore[no-any-return]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _store(key: str, drawn: dict[str, Any]) -> None:
+    """Keep the arm in the cache; a cache that cannot be written is skipped, said once."""
+    import json
+
+    from ilc_pin.cache import cache_root
+    from ilc_pin.errors import ResultsError
+    from ilc_pin.safe_fs import write_bytes
+
+    data = dict(drawn, corners=[(j, c.tolist()) for j, c in drawn["corners"]])
+    path = _cache_file(key)
+    try:
+        write_bytes(path, json.dumps(data).encode(), root=cache_root(), fsync=False)
+    except (OSError, ResultsError) as exc:
+        log.info("cannot keep the decimated meshes in %s (%s)", path, exc)
 
 
 def _faces(mesh: dict[str, Any]) -> int:

@@ -85,6 +85,7 @@ class FolderFeed:
         self.stride = stride_for(len(first.t), n, columns)
         self.k = sample_index(len(first.t), self.stride)
         self._first = first
+        self._head: dict[str, Any] | None = None
         self._trials = run.trials[:1] + run.trials[-1:]
         self.options: dict[str, Any] = {"initial": None, "speed": 1.0}
         self._sent: dict[int, dict[str, Any]] = {}
@@ -93,7 +94,13 @@ class FolderFeed:
 
     # ---- what is sent once -----------------------------------------------------------
     def head(self) -> dict[str, Any]:
-        """Robot, time grid, reference, limits, names: everything but the trials."""
+        """Robot, time grid, reference, limits, names: everything but the trials (built
+        once: a live server sends it with every page it serves)."""
+        if self._head is None:
+            self._head = self._build_head()
+        return self._head
+
+    def _build_head(self) -> dict[str, Any]:
         first, robot = self._first, self.robot
         q0 = np.asarray(first.q[0], float)
         if self.output_type == "joint":
