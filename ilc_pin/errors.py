@@ -33,3 +33,8 @@ class LinearizationError(IlcError):
 
 class MeasuredDataError(IlcError):
     """A measured trial (CSV, NPZ, ROS bag) cannot be read or does not fit the trial."""
+
+
+class SolverError(IlcError):
+    """The constrained update's QP solver did not solve; the learning loop stops cleanly
+    (outcome `solver_failed`, with the solver's status), keeping every finished trial."""

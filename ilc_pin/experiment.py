@@ -175,10 +175,34 @@ def _auto_weights(cfg: Config, learner: LearnerModel, q0: np.ndarray,
 MODEL_UPDATES = 2
 
 
+def _constrained(u: NormOptimalCfg, path: str, learner: LearnerModel, Q: np.ndarray,
+                 R: np.ndarray, S: np.ndarray, robot: Robot | None,
+                 reference: np.ndarray | None) -> NormOptimal:
+    """Constrained norm-optimal ILC (learning/constrained.py), its bounds checked against
+    the reference (joint-space outputs)."""
+    from ilc_pin.learning.constrained import ConstrainedNormOptimal
+    from ilc_pin.learning.constraints import build_bounds, check_reference
+
+    where = f"{path}.constraints"
+    if robot is None:
+        raise ConfigError(f"'{where}': constraints need the experiment's robot (its URDF "
+                          "limits); build the update with build_experiment")
+    if u.solver != "riccati":
+        raise ConfigError(f"'{path}.solver': constraints solve a sparse QP; use solver: riccati "
+                          f"(the unconstrained part), not {u.solver}")
+    bounds = build_bounds(u.constraints, where, robot, learner.nv)  # type: ignore[arg-type]
+    if reference is not None and isinstance(learner.output, (JointOutput, AngleOutput)):
+        check_reference(bounds, where, learner, reference, robot.joint_names)
+    return ConstrainedNormOptimal(learner, Q, R, S, bounds)
+
+
 def build_update(u: UpdateCfg | NormOptimalCfg, path: str, learner: LearnerModel,
                  boundary: str, q0: np.ndarray, cfg: Config | None = None,
-                 freeze: Callable[[NormOptimal, str, int], None] | None = None) -> Update:
-    """freeze(update, path): linearizes a `linearize: prediction` update once."""
+                 freeze: Callable[[NormOptimal, str, int], None] | None = None,
+                 robot: Robot | None = None, reference: np.ndarray | None = None) -> Update:
+    """freeze(update, path): linearizes a `linearize: prediction` update once; robot: the
+    URDF whose limits `constraints` default to; reference: its samples (N+1, 2m), which
+    the constraints are checked against."""
     nv, ny = learner.nv, learner.output.ny
     if isinstance(u, NormOptimalCfg):
         if u.linearize == "prediction" and freeze is None:
@@ -189,9 +213,12 @@ def build_update(u: UpdateCfg | NormOptimalCfg, path: str, learner: LearnerModel
         R = R_auto if R_auto is not None else u.R
         if isinstance(Q, str) or isinstance(R, str):
             raise ConfigError(f"'{path}': auto weights need the experiment's config")
-        update = NormOptimal(learner, weight(Q, ny, f"{path}.Q", definite=False),
-                             weight(R, nv, f"{path}.R", definite=True),
-                             weight(u.S, nv, f"{path}.S", definite=False), u.solver)
+        Q_, R_ = weight(Q, ny, f"{path}.Q", definite=False), weight(R, nv, f"{path}.R", definite=True)
+        S_ = weight(u.S, nv, f"{path}.S", definite=False)
+        if u.constraints is not None:
+            update: NormOptimal = _constrained(u, path, learner, Q_, R_, S_, robot, reference)
+        else:
+            update = NormOptimal(learner, Q_, R_, S_, u.solver)
         if u.linearize == "prediction":
             freeze(update, path, MODEL_UPDATES if u.model_updates is None  # type: ignore[misc]
                    else u.model_updates)
@@ -264,10 +291,12 @@ def build_redundancy(r: RedundancyCfg, path: str, learner: LearnerModel) -> Upda
 
 
 def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray,
-                 freeze: Callable[[NormOptimal, str, int], None] | None = None) -> list[Phase]:
+                 freeze: Callable[[NormOptimal, str, int], None] | None = None,
+                 robot: Robot | None = None, reference: np.ndarray | None = None
+                 ) -> list[Phase]:
     lc = cfg.learning
     base = [build_update(u, f"learning.updates[{i}]", learner, lc.law1_boundary, q0, cfg,
-                         freeze)
+                         freeze, robot, reference)
             for i, u in enumerate(lc.updates)]
     if lc.redundancy is not None:
         base.append(build_redundancy(lc.redundancy, "learning.redundancy", learner))
@@ -277,7 +306,7 @@ def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray,
     for j, p in enumerate(lc.phases):
         ups = base if p.updates is None else [
             build_update(u, f"learning.phases[{j}].updates[{i}]", learner, lc.law1_boundary,
-                         q0, cfg, freeze)
+                         q0, cfg, freeze, robot, reference)
             for i, u in enumerate(p.updates)]
         if p.redundancy is not None:
             ups = list(ups) + [build_redundancy(p.redundancy, f"learning.phases[{j}].redundancy",
@@ -397,7 +426,7 @@ def build_experiment(cfg: Config, cache: LinearizationCache | None = None) -> Ex
     u_ff0 = initial_u_ff(cfg, cfg.time.N, nv)
     freeze = _freezer(cfg, learner, runner, np.zeros((cfg.time.N, nv)) if u_ff0 is None
                       else u_ff0, cache)
-    loop = LearningLoop(runner, build_phases(cfg, learner, q0, freeze),
+    loop = LearningLoop(runner, build_phases(cfg, learner, q0, freeze, robot, r),
                         StopRule(s.tolerance, s.max_iterations, s.patience, s.min_improvement,
                                  s.J_factor),
                         u_ff0,

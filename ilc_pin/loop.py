@@ -21,7 +21,7 @@ import numpy as np
 
 from ilc_pin.sim import blas
 from ilc_pin.store import results
-from ilc_pin.errors import LinearizationError, ResultsError
+from ilc_pin.errors import LinearizationError, ResultsError, SolverError
 from ilc_pin.learning.base import Update
 from ilc_pin.store.lock import folder_lock
 from ilc_pin.trial import Trial
@@ -41,7 +41,8 @@ class TrialSource(Protocol):
 
 
 STOP_REASONS = ("converged", "max_iterations", "diverged", "no_improvement", "singular",
-                "linearization_failed", "numerical_failure", "robot_failed", "refused")
+                "linearization_failed", "numerical_failure", "robot_failed", "refused",
+                "solver_failed")
 
 
 @dataclass(frozen=True)
@@ -157,6 +158,10 @@ class LearningLoop:
                     except LinearizationError as exc:  # an outcome, like divergence
                         log.warning("stopping after trial %d: %s", len(records) - 1, exc)
                         reason, detail = "linearization_failed", str(exc)
+                        break
+                    except SolverError as exc:  # the constrained update's QP: an outcome
+                        log.warning("stopping after trial %d: %s", len(records) - 1, exc)
+                        reason, detail = "solver_failed", str(exc)
                         break
                     except np.linalg.LinAlgError as exc:  # e.g. Q = 1e308: also an outcome
                         log.warning("stopping after trial %d: the learning update failed "

@@ -432,6 +432,22 @@ class RedundancyCfg(Strict):
         return self
 
 
+class ConstraintsCfg(Strict):
+    """Bounds on the next trial for constrained norm-optimal ILC (learning/constrained.py),
+    as the update's linear model predicts it. effort: |applied input| [N m], `urdf` (the
+    URDF effort limits times effort_factor, default) or a number or one per joint, or null
+    (no bound); rate: |rate of the applied input| [N m/s] (number or per joint; a Franka's
+    FCI rejects above 1000); position_margin [rad]: bound the joint positions to the URDF
+    limits shrunk by it (null: no bound); velocity_factor: bound |joint velocity| to the
+    URDF velocity limits times it (null: no bound)."""
+
+    effort: Union[Literal["urdf"], NonNegativePerJoint, None] = "urdf"
+    effort_factor: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
+    rate: NonNegativePerJoint | None = None
+    position_margin: NonNegativeFloat | None = None
+    velocity_factor: Annotated[float, Field(gt=0.0, le=1.0)] | None = None
+
+
 class NormOptimalCfg(Strict):
     """Norm-optimal ILC (learning/norm_optimal.py): minimise ||e_{i+1}||_Q^2 +
     ||u_{i+1} - u_i||_R^2 + ||u_{i+1}||_S^2 on the closed-loop linearization.
@@ -442,7 +458,8 @@ class NormOptimalCfg(Strict):
     (default: once, before trial 0, along the learner's model's predicted trial, so each
     update is only the affine Riccati sweep) or last_trial (exact, re-linearized along
     every trial); model_updates (prediction only, default 2): exact updates learned on the
-    learner's own model before that trial is predicted (0: the first trial itself)."""
+    learner's own model before that trial is predicted (0: the first trial itself);
+    constraints: bounds on the next trial (constrained ILC, a QP per update)."""
 
     law: Literal["norm_optimal"]
     Q: Union[Literal["auto"], Gain] = "auto"
@@ -451,6 +468,7 @@ class NormOptimalCfg(Strict):
     solver: Literal["riccati", "lifted"] = "riccati"
     linearize: Literal["last_trial", "prediction"] = "prediction"
     model_updates: Annotated[int, Field(ge=0, le=20)] | None = None
+    constraints: ConstraintsCfg | None = None
 
 
 UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg], Field(discriminator="law")]

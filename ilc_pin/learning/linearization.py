@@ -109,13 +109,7 @@ class Linearizer:
             free = np.ones_like(u) if lim is None or command is None else (
                 np.abs(command) <= lim).astype(float)
             B = B_rk * free[:, None, :]
-            nv = self.nv
-            K_x = (self._task_pd_gains(q[:-1], C[:-1], e) if self._task_pd is not None
-                   else None)
-            if K_x is None:
-                K_x = -self.K_e @ C[:-1]
-                K_x[:, :, nv:] += self.K_v
-            A = A_rk + B @ K_x
+            A = A_rk + B @ self.feedback_jacobian(q[:-1], C[:-1], e)
             if self.learner.input_gain is not None:  # B of the learned signal: plant B times P
                 B = B @ self.learner.input_gain
         for name, M in (("A", A), ("B", B), ("C", C)):
@@ -126,6 +120,17 @@ class Linearizer:
                     f"linearization along the trial is not finite: {name}_k has non-finite "
                     f"entries at {int(bad.sum())} samples, first k = {k}")
         return Linearization(A, B, C)
+
+    def feedback_jacobian(self, q: np.ndarray, C: np.ndarray,
+                          e: np.ndarray | None = None) -> np.ndarray:
+        """K_x = d u_fb / dx_k at states q, shape (K, nq), with C_k = G(x_k), (K, 2m, 2nv),
+        and the errors e_k the feedback saw, (K, 2m) (task PD only; default 0):
+        -K_e C_k + [0  K_v] for the joint-space laws; shape (K, nv, 2nv)."""
+        if self._task_pd is not None:
+            return self._task_pd_gains(q, C, e)
+        K_x = -self.K_e @ C
+        K_x[:, :, self.nv:] += self.K_v
+        return K_x
 
     # ---- the RK4 step and its Jacobians --------------------------------------------------
     def _jacobians(self, q: np.ndarray, v: np.ndarray,

@@ -50,7 +50,7 @@ import yaml
 from ilc_pin.store import results
 from ilc_pin.sim.channel import robot_gains
 from ilc_pin.config.sections import Config, load_config, parse_config
-from ilc_pin.errors import IlcError, LinearizationError, ResultsError
+from ilc_pin.errors import IlcError, LinearizationError, ResultsError, SolverError
 from ilc_pin.experiment import Experiment, build_experiment
 from ilc_pin.store.linearization_cache import LinearizationCache
 from ilc_pin.store.lock import folder_lock
@@ -537,6 +537,9 @@ class Session:
                 phase, u_next = self.loop.next_input(trials)
             except LinearizationError as exc:
                 reason, res.stop_reason = "linearization_failed", "linearization_failed"
+                res.warnings.append(str(exc))
+            except SolverError as exc:
+                reason, res.stop_reason = "solver_failed", "solver_failed"
                 res.warnings.append(str(exc))
         if u_next is not None:
             u_last = last.u_ff

@@ -1,0 +1,140 @@
+"""Constrained norm-optimal ILC: the norm-optimal update within bounds on the next trial.
+
+The same cost and the same linearization as `NormOptimal` (the prediction or the last
+trial), plus bounds on the applied input, its rate and the predicted joint positions and
+velocities (`constrained_qp.py`). Each update first takes the unconstrained minimiser (the
+Riccati sweep): if the linear model predicts it within every bound it is also the
+constrained minimiser (the QP is convex) and is returned as it is. Otherwise the sparse
+QP is solved by PIQP (a proximal interior-point method) with its multistage KKT solver,
+which factorises the stage-ordered problem block by block in O(N (nx + nv)^3). With a
+frozen linearization the solver is set up once and each update only changes the vectors
+(the symbolic factorisation and the scaling are reused; an interior-point method starts
+each solve from its own centred point, so the last solution is not reused as a start).
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+
+from ilc_pin.errors import LinearizationError, SolverError
+from ilc_pin.learning import constrained_qp as cq
+from ilc_pin.learning.base import LearnerModel
+from ilc_pin.learning.linearization import Linearization
+from ilc_pin.learning.norm_optimal import NormOptimal, riccati_apply
+from ilc_pin.trial import Trial
+
+log = logging.getLogger(__name__)
+
+#: slack [in the bound's unit] below which a predicted value counts as within its bound
+FEASIBILITY_TOL = 1e-9
+
+
+class PiqpSolver:
+    """One QP structure set up in PIQP; `solve` takes the trial's vectors."""
+
+    def __init__(self, st: cq.Structure, vec: cq.Vectors, eps: float,
+                 max_iter: int = 250) -> None:
+        import piqp  # a dependency of the constrained law only
+
+        self.st = st
+        self.solver = piqp.SparseSolver()
+        s = self.solver.settings
+        s.verbose = False
+        s.kkt_solver = piqp.KKTSolver.sparse_multistage
+        s.eps_abs = s.eps_rel = eps
+        s.max_iter = max_iter
+        self._ok = piqp.Status.PIQP_SOLVED
+        self.solver.setup(st.P, vec.c, st.Aeq, np.zeros(st.Aeq.shape[0]), st.G, vec.l,
+                          vec.h, vec.x_lb, vec.x_ub)
+        self._fresh = True
+
+    def solve(self, vec: cq.Vectors) -> np.ndarray:
+        if not self._fresh:
+            self.solver.update(c=vec.c, h_l=vec.l, h_u=vec.h, x_l=vec.x_lb, x_u=vec.x_ub)
+        self._fresh = False
+        status = self.solver.solve()
+        if status != self._ok:
+            raise SolverError(
+                f"the constrained update's QP was not solved: PIQP status {status.name} "
+                f"after {self.solver.result.info.iter} iterations; the bounds may leave no "
+                "feasible update on the linear model (loosen `constraints`), or the "
+                "weights are badly scaled")
+        return np.asarray(self.solver.result.x, float)
+
+
+class ConstrainedNormOptimal(NormOptimal):
+    """`NormOptimal` within `bounds` (constrained_qp.Bounds). eps: the QP's absolute and
+    relative tolerance on residuals and the duality gap; max_iter: the solver's iterations
+    at most (a QP not solved within them raises SolverError)."""
+
+    def __init__(self, learner: LearnerModel, Q: np.ndarray, R: np.ndarray,
+                 S: np.ndarray | None, bounds: cq.Bounds, along: Trial | None = None,
+                 eps: float = 1e-12) -> None:
+        self.bounds = bounds
+        self.eps = eps
+        self.max_iter = 250
+        self._qp: tuple[Linearization, np.ndarray, cq.Structure, PiqpSolver | None] | None = None
+        self.qp_solves = 0
+        super().__init__(learner, Q, R, S, "riccati", along)
+        self.P_in = np.eye(learner.nv) if learner.input_gain is None else learner.input_gain
+
+    def delta(self, trial: Trial) -> np.ndarray:
+        if self.unusable is not None:
+            raise LinearizationError(self.unusable)
+        du = self.unconstrained(trial)
+        lin = self.frozen if self.frozen is not None else self.linearize(trial)
+        st = self._structure(lin, trial)
+        vec = self._vectors(st, lin, trial)
+        if self.within(st, vec, cq.stack(du, cq.rollout(lin, du))):
+            return du
+        return self.solve_qp(lin, trial, st, vec)
+
+    def unconstrained(self, trial: Trial) -> np.ndarray:
+        """The unconstrained norm-optimal du (`NormOptimal` without its projection onto
+        the saturation limit: the bounds take its place), shape (N, nv)."""
+        e, u = trial.e[1:], trial.u_ff
+        if self.gains is not None:
+            return riccati_apply(self.frozen, self.gains, e, u, self.Q, self.S)  # type: ignore[arg-type]
+        return self.solve(self.linearize(trial), e, u, self.Q, self.R, self.S)
+
+    def solve_qp(self, lin: Linearization, trial: Trial, st: cq.Structure | None = None,
+                 vec: cq.Vectors | None = None) -> np.ndarray:
+        """du from the QP (also where the unconstrained du is within the bounds)."""
+        st = self._structure(lin, trial) if st is None else st
+        vec = self._vectors(st, lin, trial) if vec is None else vec
+        assert self._qp is not None
+        solver = self._qp[3]
+        if solver is None:
+            solver = PiqpSolver(st, vec, self.eps, self.max_iter)
+            self._qp = self._qp[:3] + (solver,)
+        self.qp_solves += 1
+        return cq.split(st, solver.solve(vec))[0]
+
+    def within(self, st: cq.Structure, vec: cq.Vectors, z: np.ndarray) -> bool:
+        """Whether z meets every bound of the QP (to FEASIBILITY_TOL)."""
+        g = st.G @ z
+        return bool(np.all(g <= vec.h + FEASIBILITY_TOL) and np.all(g >= vec.l - FEASIBILITY_TOL)
+                    and np.all(z <= vec.x_ub + FEASIBILITY_TOL)
+                    and np.all(z >= vec.x_lb - FEASIBILITY_TOL))
+
+    # ---- the QP's parts --------------------------------------------------------------
+    def feedback_jacobian(self, lin: Linearization, trial: Trial) -> np.ndarray:
+        return self.linearize.feedback_jacobian(trial.q[:-1], lin.C[:-1], trial.e[:-1])
+
+    def _structure(self, lin: Linearization, trial: Trial) -> cq.Structure:
+        if self._qp is not None and self._qp[0] is lin:
+            return self._qp[2]
+        K_x = self.feedback_jacobian(lin, trial)
+        st = cq.structure(lin, self.Q, self.R, self.S, self.bounds, K_x, self.P_in)
+        self._qp = (lin, K_x, st, None)
+        return st
+
+    def _vectors(self, st: cq.Structure, lin: Linearization, trial: Trial) -> cq.Vectors:
+        return cq.vectors(st, self.Q, self.S, lin.C, trial.e[1:], trial.u_ff,
+                          self.command(trial), trial.q, trial.v, self.bounds, self.learner.dt)
+
+    def command(self, trial: Trial) -> np.ndarray:
+        """c_k = P u_ff_k + u_fb_k, the trial's input before saturation, shape (N, nv)."""
+        return trial.u_ff @ self.P_in.T + trial.u_fb

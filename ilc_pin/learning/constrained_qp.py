@@ -1,0 +1,176 @@
+"""The constrained norm-optimal update as a sparse QP, block-banded in time.
+
+On the linearization of `norm_optimal.py` (dx_{k+1} = A_k dx_k + B_k du_k, dx_0 = 0,
+e^{i+1}_k = e^i_k - C_k dx_k) the update du minimises the norm-optimal cost subject to
+bounds on what the linear model predicts for the next trial:
+
+    minimise   sum_{k=1}^N ||e_k - C_k dx_k||_Q^2 + sum_{k=0}^{N-1} ||du_k||_R^2 + ||u_k + du_k||_S^2
+    subject to dx_{k+1} - A_k dx_k - B_k du_k = 0                  (dynamics, k = 0..N-1)
+               |c_k + P du_k + K_k dx_k| <= effort                   (applied input [N m])
+               |(c + P du + K dx)_{k+1} - (...)_k| <= rate dT        (its rate, k = 0..N-2)
+               q_min <= q_k + dq_k <= q_max,  |v_k + dv_k| <= v_max  (k = 1..N)
+
+c_k: the trial's command P u_ff_k + u_fb_k before saturation; P: the learner's input gain;
+K_k = d u_fb / dx: the feedback law's Jacobian. The variables are ordered by stage,
+z = [du_0, dx_1, du_1, dx_2, ..., du_{N-1}, dx_N] (stage size nv + nx), so every matrix is
+block-banded with O(N (nx + nv)^2) nonzeros (never the dense lifted G_bar), which PIQP's
+multistage KKT solver factorises stage by stage. Positions and velocities are bounds on
+the variables themselves.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from ilc_pin.learning.linearization import Linearization
+
+
+@dataclass(frozen=True)
+class Bounds:
+    """Bounds on the next trial, each (nv,) or None (not bounded).
+
+    effort: |applied input| [N m]; rate: |its rate| [N m/s]; q_min, q_max: joint
+    positions [rad] (-inf/inf where a joint has none); v_max: |joint velocity| [rad/s]."""
+
+    effort: np.ndarray | None = None
+    rate: np.ndarray | None = None
+    q_min: np.ndarray | None = None
+    q_max: np.ndarray | None = None
+    v_max: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Structure:
+    """The trial-independent QP: P (full, symmetric), the dynamics Aeq z = 0 and the
+    inequality rows G = [effort rows; rate rows], sparse CSC, n = N (nv + nx) variables."""
+
+    P: sp.csc_matrix
+    Aeq: sp.csc_matrix
+    G: sp.csc_matrix
+    N: int
+    nv: int
+    nx: int
+    effort_rows: int
+    rate_rows: int
+
+    @property
+    def ns(self) -> int:
+        return self.nv + self.nx
+
+
+@dataclass(frozen=True)
+class Vectors:
+    """The trial's part: linear cost c, bounds l <= G z <= h and x_lb <= z <= x_ub."""
+
+    c: np.ndarray
+    l: np.ndarray
+    h: np.ndarray
+    x_lb: np.ndarray
+    x_ub: np.ndarray
+
+
+class _Coo:
+    """Collects blocks (K, r, c) at row/column offsets (K,) into one sparse matrix."""
+
+    def __init__(self) -> None:
+        self.rows: list[np.ndarray] = []
+        self.cols: list[np.ndarray] = []
+        self.vals: list[np.ndarray] = []
+
+    def add(self, r0: np.ndarray, c0: np.ndarray, blocks: np.ndarray) -> None:
+        K, r, c = blocks.shape
+        self.rows.append((r0[:, None, None] + np.arange(r)[None, :, None]
+                          + np.zeros((1, 1, c), int)).ravel())
+        self.cols.append((c0[:, None, None] + np.arange(c)[None, None, :]
+                          + np.zeros((1, r, 1), int)).ravel())
+        self.vals.append(np.ascontiguousarray(blocks).ravel())
+
+    def matrix(self, shape: tuple[int, int]) -> sp.csc_matrix:
+        if not self.rows:
+            return sp.csc_matrix(shape)
+        M = sp.coo_matrix((np.concatenate(self.vals), (np.concatenate(self.rows),
+                                                       np.concatenate(self.cols))), shape)
+        return M.tocsc()
+
+
+def structure(lin: Linearization, Q: np.ndarray, R: np.ndarray, S: np.ndarray,
+              bounds: Bounds, K_x: np.ndarray, P_in: np.ndarray) -> Structure:
+    """K_x: d u_fb / dx_k for k = 0..N-1, shape (N, nv, nx); P_in: input gain (nv, nv)."""
+    A, B, C = lin.A, lin.B, lin.C
+    N, nx, nv = B.shape
+    ns, k = nv + nx, np.arange(N)
+    du, dx = k * ns, k * ns + nv  # columns of du_k and of dx_{k+1}
+    n = N * ns
+    P = _Coo()
+    P.add(du, du, np.broadcast_to(R + S, (N, nv, nv)))
+    P.add(dx, dx, np.swapaxes(C[1:], 1, 2) @ Q @ C[1:])
+    eq = _Coo()  # row block k: dx_{k+1} - A_k dx_k - B_k du_k
+    eq.add(k * nx, dx, np.broadcast_to(np.eye(nx), (N, nx, nx)))
+    eq.add(k * nx, du, -B)
+    eq.add(k[1:] * nx, dx[:-1], -A[1:])
+    U = _Coo()  # row block k: P du_k + K_k dx_k, the applied input's change
+    U.add(k * nv, du, np.broadcast_to(P_in, (N, nv, nv)))
+    U.add(k[1:] * nv, dx[:-1], K_x[1:])
+    Um = U.matrix((N * nv, n))
+    rows = []
+    if bounds.effort is not None:
+        rows.append(Um)
+    if bounds.rate is not None:
+        rows.append((Um[nv:] - Um[:-nv]).tocsc())
+    G = sp.vstack(rows, format="csc") if rows else sp.csc_matrix((0, n))
+    return Structure(P.matrix((n, n)), eq.matrix((N * nx, n)), G, N, nv, nx,
+                     N * nv if bounds.effort is not None else 0,
+                     (N - 1) * nv if bounds.rate is not None else 0)
+
+
+def vectors(st: Structure, Q: np.ndarray, S: np.ndarray, C: np.ndarray, e: np.ndarray,
+            u_ff: np.ndarray, command: np.ndarray, q: np.ndarray, v: np.ndarray,
+            bounds: Bounds, dt: float) -> Vectors:
+    """e: e_1..e_N, (N, 2m); u_ff: (N, nv); command: c_k, (N, nv); q, v: the trial's
+    joint positions and velocities x_0..x_N, (N+1, nv) each."""
+    N, nv = st.N, st.nv
+    c = np.empty((N, st.ns))
+    c[:, :nv] = u_ff @ S.T
+    c[:, nv:] = -np.einsum("kji,jl,kl->ki", C[1:], Q, e)
+    lo, hi = [], []
+    if bounds.effort is not None:
+        lo.append((-bounds.effort - command).ravel())
+        hi.append((bounds.effort - command).ravel())
+    if bounds.rate is not None:
+        step, d = bounds.rate * dt, np.diff(command, axis=0)
+        lo.append((-step - d).ravel())
+        hi.append((step - d).ravel())
+    x_lb, x_ub = np.full((N, st.ns), -np.inf), np.full((N, st.ns), np.inf)
+    if bounds.q_min is not None:
+        x_lb[:, nv:2 * nv] = bounds.q_min - q[1:]
+    if bounds.q_max is not None:
+        x_ub[:, nv:2 * nv] = bounds.q_max - q[1:]
+    if bounds.v_max is not None:
+        x_lb[:, 2 * nv:] = -bounds.v_max - v[1:]
+        x_ub[:, 2 * nv:] = bounds.v_max - v[1:]
+    empty = np.zeros(0)
+    return Vectors(c.ravel(), np.concatenate(lo) if lo else empty,
+                   np.concatenate(hi) if hi else empty, x_lb.ravel(), x_ub.ravel())
+
+
+def split(st: Structure, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(du (N, nv), dx_1..dx_N (N, nx)) from the QP variable z."""
+    w = z.reshape(st.N, st.ns)
+    return w[:, :st.nv].copy(), w[:, st.nv:].copy()
+
+
+def stack(du: np.ndarray, dx: np.ndarray) -> np.ndarray:
+    """The QP variable z of (du (N, nv), dx_1..dx_N (N, nx))."""
+    return np.hstack([du, dx]).ravel()
+
+
+def rollout(lin: Linearization, du: np.ndarray) -> np.ndarray:
+    """dx_1..dx_N of the linearization driven by du, shape (N, nx)."""
+    dx, out = np.zeros(lin.A.shape[1]), np.empty((lin.N, lin.A.shape[1]))
+    for k in range(lin.N):
+        dx = lin.A[k] @ dx + lin.B[k] @ du[k]
+        out[k] = dx
+    return out

@@ -1,0 +1,185 @@
+"""Constrained norm-optimal ILC: with no bound active it is the unconstrained update; with
+bounds it is the QP's minimiser (checked against cvxpy), the bounds hold on the linear
+model, the config's bounds are checked before trial 0, and a QP the solver cannot solve
+ends the run as an outcome."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+from noilc_helpers import NOILC, closed_loop, config, config_data, planar
+from ilc_pin.errors import ConfigError, SolverError
+from ilc_pin.experiment import build_experiment
+from ilc_pin.learning import constrained_qp as cq
+from ilc_pin.learning.constrained import ConstrainedNormOptimal
+from ilc_pin.learning.linearization import Linearizer
+from ilc_pin.learning.norm_optimal import solve_riccati
+from ilc_pin.model.outputs import JointOutput
+from ilc_pin.store.results import load_run
+
+DT = 0.005
+Q = np.diag([1.0, 1.0, 0.01, 0.01])
+R = 1e-6 * np.eye(2)
+
+
+def case(N: int = 40):
+    learner, runner, trial = closed_loop(planar(), JointOutput(2),
+                                         np.hstack([10 * np.eye(2), 5 * np.eye(2)]), DT, N,
+                                         None, u_scale=3.0)
+    return learner, trial
+
+
+def predicted(update: ConstrainedNormOptimal, trial, du: np.ndarray) -> dict[str, np.ndarray]:
+    """The linear model's next trial: applied input, its rate, q and v, after du."""
+    lin = Linearizer(update.learner)(trial)
+    dx = cq.rollout(lin, du)
+    K = update.feedback_jacobian(lin, trial)
+    nv = du.shape[1]
+    dx0 = np.vstack([np.zeros(2 * nv), dx[:-1]])
+    u = update.command(trial) + du + np.einsum("kij,kj->ki", K, dx0)
+    return {"u": u, "rate": np.diff(u, axis=0) / DT, "q": trial.q[1:] + dx[:, :nv],
+            "v": trial.v[1:] + dx[:, nv:]}
+
+
+def unconstrained(learner, trial) -> np.ndarray:
+    return solve_riccati(Linearizer(learner)(trial), trial.e[1:], trial.u_ff, Q, R,
+                         np.zeros((2, 2)))
+
+
+def test_with_no_bound_active_the_update_is_the_unconstrained_one() -> None:
+    learner, trial = case()
+    du0 = unconstrained(learner, trial)
+    p = predicted(ConstrainedNormOptimal(learner, Q, R, None, cq.Bounds()), trial, du0)
+    loose = cq.Bounds(effort=1.01 * np.abs(p["u"]).max(0), rate=1.01 * np.abs(p["rate"]).max(0),
+                      q_min=p["q"].min(0) - 0.01, q_max=p["q"].max(0) + 0.01,
+                      v_max=1.01 * np.abs(p["v"]).max(0))
+    update = ConstrainedNormOptimal(learner, Q, R, None, loose)
+    np.testing.assert_allclose(update.delta(trial), du0, rtol=0, atol=1e-8)
+    assert update.qp_solves == 0
+    # and the QP itself, solved where no bound is active, finds the same minimiser
+    du = update.solve_qp(Linearizer(learner)(trial), trial)
+    assert np.abs(du - du0).max() <= 1e-6 * np.abs(du0).max()
+
+
+def tight_bounds(learner, trial) -> cq.Bounds:
+    p = predicted(ConstrainedNormOptimal(learner, Q, R, None, cq.Bounds()), trial,
+                  unconstrained(learner, trial))
+    return cq.Bounds(effort=0.6 * np.abs(p["u"]).max(0), rate=0.7 * np.abs(p["rate"]).max(0),
+                     q_min=p["q"].min(0) - 0.5, q_max=p["q"].max(0) + 0.5,
+                     v_max=1.5 * np.abs(p["v"]).max(0))
+
+
+def test_an_active_bound_is_met_with_equality_and_every_bound_holds() -> None:
+    learner, trial = case()
+    bounds = tight_bounds(learner, trial)
+    update = ConstrainedNormOptimal(learner, Q, R, None, bounds)
+    du = update.delta(trial)
+    assert update.qp_solves == 1
+    p = predicted(update, trial, du)
+    tol = 1e-6
+    assert np.all(np.abs(p["u"]) <= bounds.effort + tol)
+    assert np.all(np.abs(p["rate"]) <= bounds.rate + tol)
+    assert np.all(p["q"] >= bounds.q_min - tol) and np.all(p["q"] <= bounds.q_max + tol)
+    assert np.all(np.abs(p["v"]) <= bounds.v_max + tol)
+    # the effort bound is active: some joint reaches it
+    assert np.isclose(np.abs(p["u"]).max(), bounds.effort[np.argmax(np.abs(p["u"]).max(0))],
+                      rtol=0, atol=1e-6)
+    assert np.abs(du - unconstrained(learner, trial)).max() > 0.1
+
+
+def test_the_update_is_the_minimiser_cvxpy_finds_for_the_same_qp() -> None:
+    cp = pytest.importorskip("cvxpy")
+    learner, trial = case(25)
+    bounds = tight_bounds(learner, trial)
+    update = ConstrainedNormOptimal(learner, Q, R, None, bounds)
+    du = update.delta(trial)
+    # the same QP written out in cvxpy from the lifted model dy = G_bar du
+    lin = Linearizer(learner)(trial)
+    N, nx, nv = lin.B.shape
+    K = update.feedback_jacobian(lin, trial)
+    d = cp.Variable((N, nv))
+    x = [np.zeros(nx)]
+    for k in range(N):
+        x.append(lin.A[k] @ x[-1] + lin.B[k] @ d[k])
+    e = trial.e[1:]
+    cost = sum(cp.quad_form(e[k] - lin.C[k + 1] @ x[k + 1], Q) for k in range(N))
+    cost += sum(cp.quad_form(d[k], R) for k in range(N))
+    c = update.command(trial)
+    u = [c[k] + d[k] + K[k] @ x[k] for k in range(N)]
+    cons = [cp.abs(u[k]) <= bounds.effort for k in range(N)]
+    cons += [cp.abs(u[k + 1] - u[k]) <= bounds.rate * DT for k in range(N - 1)]
+    cons += [trial.q[k + 1] + x[k + 1][:nv] >= bounds.q_min for k in range(N)]
+    cons += [trial.q[k + 1] + x[k + 1][:nv] <= bounds.q_max for k in range(N)]
+    cons += [cp.abs(trial.v[k + 1] + x[k + 1][nv:]) <= bounds.v_max for k in range(N)]
+    problem = cp.Problem(cp.Minimize(cost), cons)
+    problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+    assert problem.status == "optimal"
+    np.testing.assert_allclose(du, d.value, rtol=0, atol=1e-5 * np.abs(d.value).max())
+
+
+def ex1b(constraints: dict, **learning) -> dict:
+    data = config_data(NOILC / "ex1b_noilc.yaml")
+    data["learning"]["updates"][0] |= {"constraints": constraints} | learning
+    return data
+
+
+def test_a_rate_bound_of_zero_is_an_error_naming_the_field() -> None:
+    with pytest.raises(ConfigError, match=r"updates\[0\]\.constraints\.rate'.*joint1.*0 N m/s"):
+        build_experiment(config(ex1b({"rate": [0.0, 100.0]}), NOILC))
+
+
+def test_a_reference_outside_the_position_bound_is_an_error_naming_the_sample() -> None:
+    # the circle reaches q1 = 1.5 rad; a margin that puts the upper limit at 1.4 rad
+    data = ex1b({"position_margin": 2 * np.pi - 1.4})
+    with pytest.raises(ConfigError, match=r"constraints\.position_margin'.*joint1 at sample "
+                                          r"\d+ .*bound 1\.4 rad"):
+        build_experiment(config(data, NOILC))
+
+
+def test_a_reference_outside_the_velocity_bound_is_an_error_naming_the_sample() -> None:
+    data = ex1b({"velocity_factor": 0.01})  # 1 rad/s; the circle moves at pi rad/s
+    with pytest.raises(ConfigError, match=r"constraints\.velocity_factor'.*at sample 0 "):
+        build_experiment(config(data, NOILC))
+
+
+def test_an_effort_bound_below_the_references_need_is_a_warning(caplog) -> None:
+    with caplog.at_level(logging.WARNING):
+        build_experiment(config(ex1b({"effort": 0.5}), NOILC))
+    assert "the reference needs more than this bound allows" in caplog.text
+
+
+def test_an_infeasible_qp_is_reported_with_the_solvers_status() -> None:
+    # no input at all (1e-9 N m) and positions pinned near the trial's own: the arm
+    # coasts, and the reference's motion leaves no feasible update
+    learner, trial = case()
+    bounds = cq.Bounds(effort=np.full(2, 1e-9), q_min=trial.q[1:].min(0) - 1e-4,
+                       q_max=trial.q[1:].max(0) + 1e-4)
+    with pytest.raises(SolverError, match="PIQP status PIQP_PRIMAL_INFEASIBLE"):
+        ConstrainedNormOptimal(learner, Q, R, None, bounds).delta(trial)
+
+
+def test_a_qp_the_solver_cannot_solve_ends_the_run_as_solver_failed(tmp_path) -> None:
+    cfg = config(ex1b({"effort": [6.0, 6.0]}), NOILC)
+    experiment = build_experiment(cfg)
+    experiment.loop.phases[0].updates[0].max_iter = 2  # too few for this QP
+    summary = experiment.loop.run(tmp_path, cfg.resolved())
+    assert summary["stop_reason"] == "solver_failed"
+    assert "PIQP status PIQP_MAX_ITER_REACHED after 2 iterations" in summary["stop_detail"]
+    assert len(load_run(tmp_path).trials) == 1  # trial 0 kept
+
+
+def test_a_constrained_run_approaches_its_effort_bound_from_the_linear_models_error(
+        tmp_path) -> None:
+    # trial 0 (feedback only) needs 81 N m; the bound is 6 N m, far below: the first update
+    # is a large step, whose applied input the linear model predicts only roughly; the
+    # excess shrinks as the steps do
+    data = ex1b({"effort": [6.0, 6.0]})
+    data["stop"] = {"tolerance": 1e-4, "max_iterations": 6}
+    cfg = config(data, NOILC)
+    build_experiment(cfg).loop.run(tmp_path, cfg.resolved())
+    excess = [np.abs(t.u).max() - 6.0 for t in load_run(tmp_path).trials[1:]]
+    assert all(b < a for a, b in zip(excess, excess[1:]))
+    assert excess[-1] <= 1e-3
