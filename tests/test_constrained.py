@@ -183,3 +183,40 @@ def test_a_constrained_run_approaches_its_effort_bound_from_the_linear_models_er
     excess = [np.abs(t.u).max() - 6.0 for t in load_run(tmp_path).trials[1:]]
     assert all(b < a for a, b in zip(excess, excess[1:]))
     assert excess[-1] <= 1e-3
+
+
+def test_the_safety_gate_finds_nothing_to_clip_in_a_constrained_command(tmp_path) -> None:
+    from ilc_pin.session.safety import SafetyGate
+
+    def next_command(constraints: dict | None):
+        data = ex1b(constraints or {}, linearize="last_trial")
+        if constraints is None:
+            del data["learning"]["updates"][0]["constraints"]
+        data["stop"] = {"tolerance": 1e-12, "max_iterations": 5}
+        data["safety"] = {"effort_max": 6.0, "max_delta": 1e6}
+        cfg = config(data, NOILC)
+        experiment = build_experiment(cfg)
+        out = tmp_path / ("on" if constraints else "off")
+        experiment.loop.run(out, cfg.resolved())
+        last = load_run(out).trials[-1]
+        return SafetyGate(experiment), experiment.loop.next_input([last])[1], last
+
+    gate, u_next, last = next_command({"effort": 6.0})
+    assert gate.check(u_next, last, last.u_ff) == []
+    assert gate.gate(u_next, last, last.u_ff, clip=True)[1].clipped == []
+    gate, u_free, last = next_command(None)  # the unconstrained law's command breaks it
+    assert [v.kind for v in gate.check(u_free, last, last.u_ff)] == ["effort", "effort"]
+
+
+def test_the_shipped_constrained_config_converges_within_its_effort_bounds(tmp_path) -> None:
+    from pathlib import Path
+
+    from ilc_pin.config.sections import load_config
+
+    cfg = load_config(Path(__file__).parents[1] / "configs/constrained/panda_torque_limited.yaml")
+    summary = build_experiment(cfg).loop.run(tmp_path, cfg.resolved())
+    assert summary["converged"] and summary["best_J"] < 1e-6
+    effort = np.array(cfg.learning.updates[0].constraints.effort)
+    for trial in load_run(tmp_path).trials:
+        assert np.all(np.abs(trial.u) <= effort)
+        assert np.abs(np.diff(trial.u, axis=0)).max() <= 1000.0 * cfg.time.dt

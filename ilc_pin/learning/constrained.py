@@ -30,6 +30,22 @@ log = logging.getLogger(__name__)
 #: slack [in the bound's unit] below which a predicted value counts as within its bound
 FEASIBILITY_TOL = 1e-9
 
+#: relative back-off of every bound in the QP, so that its solution (met to the solver's
+#: tolerance) is within the bound itself, not 1e-14 beyond it
+BACKOFF = 1e-8
+
+
+def backed_off(b: cq.Bounds) -> cq.Bounds:
+    """The bounds moved inwards by BACKOFF (relative to their size)."""
+    def shrink(x: np.ndarray | None) -> np.ndarray | None:
+        return None if x is None else x * (1.0 - BACKOFF)
+
+    q_min, q_max = b.q_min, b.q_max
+    if q_min is not None and q_max is not None:
+        pad = BACKOFF * np.maximum(np.abs(q_min), np.abs(q_max))
+        q_min, q_max = q_min + pad, q_max - pad
+    return cq.Bounds(shrink(b.effort), shrink(b.rate), q_min, q_max, shrink(b.v_max))
+
 
 class PiqpSolver:
     """One QP structure set up in PIQP; `solve` takes the trial's vectors."""
@@ -73,6 +89,7 @@ class ConstrainedNormOptimal(NormOptimal):
                  S: np.ndarray | None, bounds: cq.Bounds, along: Trial | None = None,
                  eps: float = 1e-12) -> None:
         self.bounds = bounds
+        self.qp_bounds = backed_off(bounds)
         self.eps = eps
         self.max_iter = 250
         self._qp: tuple[Linearization, np.ndarray, cq.Structure, PiqpSolver | None] | None = None
@@ -127,13 +144,14 @@ class ConstrainedNormOptimal(NormOptimal):
         if self._qp is not None and self._qp[0] is lin:
             return self._qp[2]
         K_x = self.feedback_jacobian(lin, trial)
-        st = cq.structure(lin, self.Q, self.R, self.S, self.bounds, K_x, self.P_in)
+        st = cq.structure(lin, self.Q, self.R, self.S, self.qp_bounds, K_x, self.P_in)
         self._qp = (lin, K_x, st, None)
         return st
 
     def _vectors(self, st: cq.Structure, lin: Linearization, trial: Trial) -> cq.Vectors:
         return cq.vectors(st, self.Q, self.S, lin.C, trial.e[1:], trial.u_ff,
-                          self.command(trial), trial.q, trial.v, self.bounds, self.learner.dt)
+                          self.command(trial), trial.q, trial.v, self.qp_bounds,
+                          self.learner.dt)
 
     def command(self, trial: Trial) -> np.ndarray:
         """c_k = P u_ff_k + u_fb_k, the trial's input before saturation, shape (N, nv)."""
