@@ -17,7 +17,7 @@ from pathlib import Path
 
 #: Bottom to top. A unit is a subpackage (`model`) or a top-level module (`loop`).
 LAYERS: list[tuple[str, list[str]]] = [
-    ("records and errors", ["errors", "_version", "trial", "cache"]),
+    ("records and errors", ["errors", "_version", "trial", "cache", "safe_fs"]),
     ("configuration", ["config"]),
     ("robot model", ["model"]),
     ("simulation", ["sim"]),
