@@ -5,12 +5,13 @@ ends the run as an outcome."""
 
 from __future__ import annotations
 
+import itertools
 import logging
 
 import numpy as np
 import pytest
-
 from noilc_helpers import NOILC, closed_loop, config, config_data, planar
+
 from ilc_pin.errors import ConfigError, SolverError
 from ilc_pin.experiment import build_experiment
 from ilc_pin.learning import constrained_qp as cq
@@ -26,7 +27,7 @@ R = 1e-6 * np.eye(2)
 
 
 def case(N: int = 40):
-    learner, runner, trial = closed_loop(planar(), JointOutput(2),
+    learner, _, trial = closed_loop(planar(), JointOutput(2),
                                          np.hstack([10 * np.eye(2), 5 * np.eye(2)]), DT, N,
                                          None, u_scale=3.0)
     return learner, trial
@@ -181,7 +182,7 @@ def test_a_constrained_run_approaches_its_effort_bound_from_the_linear_models_er
     cfg = config(data, NOILC)
     build_experiment(cfg).loop.run(tmp_path, cfg.resolved())
     excess = [np.abs(t.u).max() - 6.0 for t in load_run(tmp_path).trials[1:]]
-    assert all(b < a for a, b in zip(excess, excess[1:]))
+    assert all(b < a for a, b in itertools.pairwise(excess))
     assert excess[-1] <= 1e-3
 
 

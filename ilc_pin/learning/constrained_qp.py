@@ -81,7 +81,7 @@ class _Coo:
         self.vals: list[np.ndarray] = []
 
     def add(self, r0: np.ndarray, c0: np.ndarray, blocks: np.ndarray) -> None:
-        K, r, c = blocks.shape
+        _, r, c = blocks.shape
         self.rows.append((r0[:, None, None] + np.arange(r)[None, :, None]
                           + np.zeros((1, 1, c), int)).ravel())
         self.cols.append((c0[:, None, None] + np.arange(c)[None, None, :]

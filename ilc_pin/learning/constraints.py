@@ -17,7 +17,6 @@ from ilc_pin.learning.constrained_qp import Bounds
 from ilc_pin.model.gains import vector
 from ilc_pin.model.robot import Robot
 
-
 log = logging.getLogger(__name__)
 
 

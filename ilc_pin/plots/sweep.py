@@ -21,7 +21,8 @@ from ilc_pin.sweep.report import SweepResult, convergence_by_setting
 from ilc_pin.plots.style import new_figure, run_style, save, styled
 
 SHORT = {"converged": "", "max_iterations": "max", "diverged": "div", "singular": "sing",
-         "no_improvement": "flat", "linearization_failed": "lin", "": "fail"}
+         "no_improvement": "flat", "linearization_failed": "lin", "solver_failed": "qp",
+         "": "fail"}
 
 
 def plot_sweep(result: SweepResult, out: Path, svg: bool = False,
