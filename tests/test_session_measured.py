@@ -311,3 +311,22 @@ def test_the_help_of_max_log_mb_states_the_default_budget(capsys):
         main(["step", "--help"])
     help_text = " ".join(capsys.readouterr().out.split())
     assert f"default {MAX_LOG_MB:g} MB" in help_text
+
+
+def test_a_constrained_law_learns_in_a_session_within_its_bounds(tmp_path, short):
+    """Constrained norm-optimal ILC in `step`: the session learns the next command from a
+    measured trial, and the safety gate passes it without clipping."""
+    cfg, data, robot = short
+    data = json.loads(json.dumps(data))
+    data["learning"]["updates"][0]["constraints"] = {"effort": "urdf", "effort_factor": 0.5,
+                                                     "position_margin": 0.05}
+    cfg.write_text(yaml.safe_dump(data, sort_keys=False))
+    directory = started(tmp_path, short)
+    path = logged(tmp_path, robot, directory, "t0.npz", noise_std=0.0, delay_samples=0,
+                  jitter=0.0, rate_hz=1000.0)
+    assert main(["step", str(cfg), "--session", str(directory), "--measured", str(path)]) == 0
+    state = json.loads((directory / "session.json").read_text())
+    verdict = state["commands"][-1]["safety"]
+    assert verdict["ok"] and verdict["clipped"] == [] and verdict["violations"] == []
+    with np.load(directory / "command.npz") as z:
+        assert int(z["iteration"]) == 1
