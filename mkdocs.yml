@@ -60,6 +60,7 @@ nav:
       - Configuration reference: guide/configuration.md
       - Robots and your own arm: guide/robots.md
       - Norm-optimal ILC and the check: guide/learning.md
+      - Constrained ILC: guide/learning-laws.md
       - Results on disk: guide/results.md
       - Figures and the viewer: guide/viewer.md
       - Real robots: guide/real-robots.md
