@@ -19,7 +19,7 @@ from ilc_pin.model.gains import gain_matrix, vector
 from ilc_pin.sim.channel import (Channel, check_channel, gravity_removed, learner_servo,
                                  plant_servo, without_gravity)
 from ilc_pin.sim.conditions import build_conditions
-from ilc_pin.config.sections import (Config, Gain, NormOptimalCfg, RedundancyCfg, SecondOrderServoCfg, UpdateCfg)
+from ilc_pin.config.sections import (Config, Gain, GradientCfg, NormOptimalCfg, RedundancyCfg, SecondOrderServoCfg, UpdateCfg)
 from ilc_pin.errors import ConfigError, LinearizationError
 from ilc_pin.sim.feedback import PD, Feedback, NoFeedback, TaskPD, VelocityDamping
 from ilc_pin.learning import ConstantGain, LawUpdate, LearnerModel, Pseudoinverse, SteepestDescent
@@ -205,6 +205,27 @@ def _auto_weights(cfg: Config, learner: LearnerModel, q0: np.ndarray,
 MODEL_UPDATES = 2
 
 
+def _gradient(u: GradientCfg, path: str, learner: LearnerModel, cfg: Config | None,
+              freeze: Callable[[Any, str, int], None] | None) -> Update:
+    """Gradient ILC with the model's adjoint (learning/gradient.py)."""
+    from ilc_pin.learning.gradient import AdjointGradient
+
+    if u.Q == "auto":
+        if cfg is None:
+            raise ConfigError(f"'{path}.Q': auto weights need the experiment's config")
+        Q = gains.norm_optimal_Q(learner.output.m, gains.bandwidth(cfg.time.dt,
+                                                                   cfg.feedback.bandwidth_hz))
+    else:
+        Q = weight(u.Q, learner.output.ny, f"{path}.Q", definite=False)
+    update = AdjointGradient(learner, Q, u.step)
+    if u.linearize == "prediction":
+        if freeze is None:
+            raise ConfigError(f"'{path}.linearize': prediction needs the experiment's trial "
+                              "runner; build the update with build_experiment")
+        freeze(update, path, 0)
+    return update
+
+
 def _constrained(u: NormOptimalCfg, path: str, learner: LearnerModel, Q: np.ndarray,
                  R: np.ndarray, S: np.ndarray, robot: Robot | None,
                  reference: np.ndarray | None) -> NormOptimal:
@@ -226,7 +247,7 @@ def _constrained(u: NormOptimalCfg, path: str, learner: LearnerModel, Q: np.ndar
     return ConstrainedNormOptimal(learner, Q, R, S, bounds)
 
 
-def build_update(u: UpdateCfg | NormOptimalCfg, path: str, learner: LearnerModel,
+def build_update(u: UpdateCfg | NormOptimalCfg | GradientCfg, path: str, learner: LearnerModel,
                  boundary: str, q0: np.ndarray, cfg: Config | None = None,
                  freeze: Callable[[NormOptimal, str, int], None] | None = None,
                  robot: Robot | None = None, reference: np.ndarray | None = None) -> Update:
@@ -234,6 +255,8 @@ def build_update(u: UpdateCfg | NormOptimalCfg, path: str, learner: LearnerModel
     URDF whose limits `constraints` default to; reference: its samples (N+1, 2m), which
     the constraints are checked against."""
     nv, ny = learner.nv, learner.output.ny
+    if isinstance(u, GradientCfg):
+        return _gradient(u, path, learner, cfg, freeze)
     if isinstance(u, NormOptimalCfg):
         if u.linearize == "prediction" and freeze is None:
             raise ConfigError(f"'{path}.linearize': prediction needs the experiment's trial "

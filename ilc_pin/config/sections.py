@@ -501,7 +501,20 @@ class NormOptimalCfg(Strict):
     constraints: ConstraintsCfg | None = None
 
 
-UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg], Field(discriminator="law")]
+class GradientCfg(Strict):
+    """Gradient ILC with the model's adjoint (learning/gradient.py): du = step /
+    ||G||_Q^2 G^T Q e on the closed-loop linearization. Q: (2m x 2m) >= 0 (default auto, as
+    norm_optimal's); step: in (0, 2), 1 by default (the largest monotone step on the model
+    is 2); linearize: prediction (once, along the learner's predicted first trial, default)
+    or last_trial."""
+
+    law: Literal["gradient"]
+    Q: Union[Literal["auto"], Gain] = "auto"
+    step: Annotated[float, Field(gt=0.0, lt=2.0)] = 1.0
+    linearize: Literal["last_trial", "prediction"] = "prediction"
+
+
+UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg, GradientCfg], Field(discriminator="law")]
 
 
 class QFilterCfg(Strict):
