@@ -100,21 +100,23 @@ class ConstrainedNormOptimal(NormOptimal):
     def delta(self, trial: Trial) -> np.ndarray:
         if self.unusable is not None:
             raise LinearizationError(self.unusable)
-        du = self.unconstrained(trial)
         lin = self.frozen if self.frozen is not None else self.linearize(trial)
+        du = self.unconstrained(trial, lin)
         st = self._structure(lin, trial)
         vec = self._vectors(st, lin, trial)
         if self.within(st, vec, cq.stack(du, cq.rollout(lin, du))):
             return du
         return self.solve_qp(lin, trial, st, vec)
 
-    def unconstrained(self, trial: Trial) -> np.ndarray:
+    def unconstrained(self, trial: Trial, lin: Linearization | None = None) -> np.ndarray:
         """The unconstrained norm-optimal du (`NormOptimal` without its projection onto
-        the saturation limit: the bounds take its place), shape (N, nv)."""
+        the saturation limit: the bounds take its place), shape (N, nv); lin: the
+        linearization along `trial` if already computed (`last_trial`)."""
         e, u = trial.e[1:], trial.u_ff
         if self.gains is not None:
             return riccati_apply(self.frozen, self.gains, e, u, self.Q, self.S)  # type: ignore[arg-type]
-        return self.solve(self.linearize(trial), e, u, self.Q, self.R, self.S)
+        lin = self.linearize(trial) if lin is None else lin
+        return self.solve(lin, e, u, self.Q, self.R, self.S)
 
     def solve_qp(self, lin: Linearization, trial: Trial, st: cq.Structure | None = None,
                  vec: cq.Vectors | None = None) -> np.ndarray:
