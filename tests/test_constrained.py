@@ -221,3 +221,18 @@ def test_the_shipped_constrained_config_converges_within_its_effort_bounds(tmp_p
     for trial in load_run(tmp_path).trials:
         assert np.all(np.abs(trial.u) <= effort)
         assert np.abs(np.diff(trial.u, axis=0)).max() <= 1000.0 * cfg.time.dt
+
+
+def test_an_effort_bound_of_zero_is_an_error_naming_the_joint() -> None:
+    with pytest.raises(ConfigError, match=r"constraints\.effort'.*joint2 is 0 N m"):
+        build_experiment(config(ex1b({"effort": [5.0, 0.0]}), NOILC))
+
+
+def test_a_position_margin_that_leaves_no_range_is_an_error() -> None:
+    with pytest.raises(ConfigError, match=r"position_margin'.*leaves no range for joint"):
+        build_experiment(config(ex1b({"position_margin": 7.0}), NOILC))
+
+
+def test_constraints_with_the_lifted_solver_are_an_error() -> None:
+    with pytest.raises(ConfigError, match=r"updates\[0\]\.solver'.*use solver: riccati"):
+        build_experiment(config(ex1b({"effort": 50.0}, solver="lifted"), NOILC))
