@@ -190,23 +190,65 @@ class PlantCfg(Strict):
     (default: channel.servo, i.e. the learner knows it exactly); its type must match
     channel.servo's."""
 
-    type: Literal["torque", "kinematic", "mujoco", "external"] = "torque"
+    type: Literal["torque", "kinematic", "mujoco", "external", "franka"] = "torque"
     robot: RobotCfg | None = None
     damping: Gain = 0.0
     substeps: Union[Literal["auto"], PositiveInt] = "auto"
     servo: ServoCfg | None = None
     mujoco: "MujocoCfg | None" = None
     external: "ExternalCfg | None" = None
+    franka: "FrankaCfg | None" = None
 
     @model_validator(mode="after")
     def _sections(self) -> "PlantCfg":
-        for name in ("mujoco", "external"):
+        for name in ("mujoco", "external", "franka"):
             if getattr(self, name) is not None and self.type != name:
                 raise ValueError(f"section '{name}' belongs to plant type '{name}', not "
                                  f"'{self.type}'")
         if self.type == "external" and self.external is None:
             raise ValueError("plant type 'external' needs section 'external' with 'object' "
                              "(module:attribute) or 'program' (a command line)")
+        if self.type == "franka" and self.franka is None:
+            raise ValueError("plant type 'franka' needs section 'franka' with at least "
+                             "'host' (the arm's FCI address, e.g. 172.16.0.2)")
+        return self
+
+
+class FrankaCfg(Strict):
+    """A Franka arm (FR3 or Panda) driven through libfranka plays every trial of `ilc-pin
+    run` (`session/franka.py`, optional extra ilc_pin[franka]). host: the FCI address (port
+    1337); realtime: `enforce` (libfranka refuses a kernel without realtime scheduling, as
+    a real arm needs) or `ignore` (a simulator); interface: `torque` (the config's joint PD
+    runs in the 1 kHz callback) or `joint_impedance` (reference q, dq tracked with
+    `stiffness` [N m/rad] and `damping` [N m s/rad], which must be the config's feedback
+    gains, plus the learned torque; the robot model's Coriolis torque is added);
+    speed_factor: fraction (0, 1] of the arm's joint velocity and acceleration limits for
+    the move to q0; start_tolerance [rad]: the largest |q - q0| at the end of that move for
+    a trial to start; settle_time [s]: the longest wait at q0 for the arm to come to rest;
+    recover: run libfranka's automatic error recovery before every trial; connect_timeout
+    [s]: how long to wait for the FCI server to answer."""
+
+    host: str
+    client: Literal["pylibfranka"] = "pylibfranka"
+    realtime: Literal["enforce", "ignore"] = "enforce"
+    interface: Literal["torque", "joint_impedance"] = "torque"
+    stiffness: list[PositiveFloat] | None = None
+    damping: list[NonNegativeFloat] | None = None
+    speed_factor: Annotated[float, Field(gt=0.0, le=1.0)] = 0.2
+    start_tolerance: PositiveFloat = 1e-3
+    settle_time: PositiveFloat = 3.0
+    recover: bool = True
+    connect_timeout: Annotated[float, Field(gt=0.0, le=10.0)] = 3.0
+
+    @model_validator(mode="after")
+    def _gains(self) -> "FrankaCfg":
+        has = (self.stiffness is not None, self.damping is not None)
+        if self.interface == "joint_impedance" and not all(has):
+            raise ValueError("interface 'joint_impedance' needs 'stiffness' and 'damping' "
+                             "(7 values each, the impedance the arm tracks q_ref with)")
+        if self.interface == "torque" and any(has):
+            raise ValueError("'stiffness' and 'damping' belong to interface "
+                             "'joint_impedance'; the torque interface's gains are 'feedback'")
         return self
 
 

@@ -156,8 +156,9 @@ def _auto_gains(cfg: Config, robot: Robot | None, output: OutputMap, q0: np.ndar
                 r: np.ndarray | None = None) -> dict[str, Any]:
     """The `auto` feedback gains of gains.py, as plain matrices (only those set to auto)."""
     fb = cfg.feedback
-    if robot is None or cfg.plant.type != "torque":
-        raise ConfigError("'feedback': auto gains need the torque plant (plant.type: torque); "
+    if robot is None or cfg.plant.type not in ("torque", "franka"):
+        raise ConfigError("'feedback': auto gains need the torque plant (plant.type: torque) "
+                          "or a Franka arm (plant.type: franka, gains from the learner's model); "
                           "give the gains as numbers for the kinematic model")
     w = gains.bandwidth(cfg.time.dt, fb.bandwidth_hz)
     if fb.type == "task_pd":

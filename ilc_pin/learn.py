@@ -73,6 +73,12 @@ def run_config(config_path: "str | Path | Config", out: str | Path | None = None
             from .external import run_external
 
             return run_external(cfg, out_dir, resume, on_trial), out_dir
+        if cfg.plant.type == "franka":  # the same, each trial played on the arm
+            from .external import run_external
+            from .franka import franka_player
+
+            with franka_player(cfg, tuple(experiment.robot.joint_names), out_dir) as arm:
+                return run_external(cfg, out_dir, resume, on_trial, player=arm), out_dir
         summary = experiment.loop.run(out_dir, cfg.resolved(), resume=resume,
                                       on_trial=on_trial, on_resume=resuming)
     if summary["stop_reason"] == "diverged" and summary["iterations"] == 0:

@@ -1,0 +1,333 @@
+"""A Franka arm as the robot of `ilc-pin run` (`plant.type: franka`), driven through
+libfranka (`pylibfranka`, optional extra ilc_pin[franka]).
+
+Every trial goes through the session of `ilc-pin step` like an external robot's
+(`external.run_external`: safety gate before every command, stop rules, resume, folder
+format, lock); this module is the player that plays one command on the arm:
+
+1. before the trial: libfranka's automatic error recovery (`recover`), then a move to q0
+   in torque control: a quintic joint path timed for `speed_factor` of the arm's velocity
+   and acceleration limits, tracked by the trial's joint PD plus an integral term (it
+   clears the static error that joint friction leaves), and a wait at q0 until the arm is
+   at rest; if it is not within `start_tolerance` of q0 by `settle_time`, the trial is not
+   played and the run stops saying by how much it missed;
+2. the trial: a 1 kHz callback, indexed by the ROBOT's time stamp (never the wall clock),
+   sends tau_k = command_k + Kp (q_ref_k - q) + Kv (v_ref_k - q_dot) (torque interface;
+   gravity is the robot's own) or the same with the impedance gains plus the robot
+   model's Coriolis torque (joint_impedance); per tick only look-ups in precomputed arrays.
+   Every robot state is recorded (q, dq, tau_J, the robot time, the torque sent and the
+   callback's own time); a missed 1 ms cycle (a robot time step of more than 1 ms) and an
+   extra one (a repeated time stamp) are counted;
+3. after it: the raw states go to robot/trial_<i>_states.npz, and the trial on the
+   learning grid (sample k = robot time k dT after the trial's first state) to the session
+   as a measured log (t, q, v = dq, u = the torque sent, command_t0 = 0).
+
+A libfranka exception (a reflex, a lost connection, a rejected command) raises
+`RobotFailed` with libfranka's own message: the run stops as `robot_failed`, every
+finished trial kept, and `--resume` plays the pending command again.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import socket
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from .config import Config, FrankaCfg
+from .errors import ConfigError
+from .external import ROBOT_DIR, Command, RobotFailed
+from .measured import MeasuredLog
+
+log = logging.getLogger(__name__)
+
+#: libfranka's FCI port (fixed: libfranka connects to no other).
+FCI_PORT = 1337
+#: The period of the FCI control loop [s].
+PERIOD = 0.001
+#: FR3 joint velocity [rad/s] and acceleration [rad/s^2] limits (Franka's datasheet); the
+#: move to q0 uses `speed_factor` of them.
+V_MAX = np.array([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])
+A_MAX = np.array([10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0])
+#: Integral gain of the move to q0, per second, as a multiple of Kp; and the largest
+#: integral torque [N m] (above a joint's friction, below anything that could hurt).
+KI_PER_KP = 2.0
+I_MAX = 5.0
+#: "At rest": |q_dot| below this [rad/s] for REST_TICKS ticks in a row.
+REST_SPEED = 2e-3
+REST_TICKS = 50
+
+
+def import_client(client: str = "pylibfranka") -> ModuleType:
+    """The libfranka binding, or a ConfigError naming the extra that installs it."""
+    try:
+        return importlib.import_module(client)
+    except ImportError as exc:
+        raise ConfigError(
+            f"'plant.type': franka drives the arm through libfranka's Python binding "
+            f"'{client}', which is not installed ({exc}). Install the optional extra: "
+            "pip install 'ilc_pin[franka]' (pylibfranka and franky-control); to test "
+            "without an arm, 'ilc_pin[test]' adds the franky-sim simulator") from None
+
+
+def check_config(cfg: Config, nv: int) -> None:
+    """What a Franka plant cannot play, as ConfigErrors naming the field."""
+    fc = cfg.plant.franka
+    assert fc is not None
+    if nv != 7:
+        raise ConfigError(f"'robot': a Franka arm has 7 joints, the learner's robot has {nv}; "
+                          "use a Panda or FR3 model (robot.source: panda)")
+    if cfg.channel.type != "torque" or cfg.channel.robot_compensates != ["gravity"]:
+        raise ConfigError("'channel': a Franka arm takes joint torques without gravity (it "
+                          "adds gravity itself): set channel: {type: torque, "
+                          "robot_compensates: [gravity]}")
+    if abs(cfg.time.dt - PERIOD) > 1e-12:
+        raise ConfigError(f"'time.dt' is {cfg.time.dt:g} s; a Franka arm's control loop runs "
+                          f"at 1 kHz: set time.dt: {PERIOD}")
+    if fc.interface == "joint_impedance":
+        fb = cfg.feedback
+        same = (fb.type == "pd" and isinstance(fb.Kp, list) and isinstance(fb.Kv, list)
+                and np.allclose(np.asarray(fb.Kp, float), fc.stiffness)
+                and np.allclose(np.asarray(fb.Kv, float), fc.damping))
+        if not same:
+            raise ConfigError("'plant.franka.stiffness': with interface joint_impedance the "
+                              "learner's closed-loop model is the impedance itself: set "
+                              f"feedback: {{type: pd, Kp: {fc.stiffness}, Kv: {fc.damping}}}")
+        if len(fc.stiffness or ()) != 7 or len(fc.damping or ()) != 7:
+            raise ConfigError("'plant.franka.stiffness' and 'damping' need 7 values each")
+
+
+def check_reachable(host: str, timeout: float) -> None:
+    """RobotFailed within `timeout` s when nothing accepts a connection at host:1337."""
+    try:
+        with socket.create_connection((host, FCI_PORT), timeout=timeout):
+            pass
+    except OSError as exc:
+        why = "no answer" if isinstance(exc, TimeoutError) else str(exc)
+        raise RobotFailed(
+            f"no FCI server at {host}:{FCI_PORT} ({why} within {timeout:g} s): check "
+            "plant.franka.host, that the arm is on, unlocked and in FCI mode (Desk), or "
+            "start the simulator (franky-sim --hostname HOST -s mujoco)") from None
+
+
+def quintic_time(dq: np.ndarray, speed: float) -> float:
+    """Duration [s] of a rest-to-rest quintic over joint distances dq (7,) [rad] whose peak
+    velocity (15/8 |dq| / T) and acceleration (5.77 |dq| / T^2) stay within `speed` of the
+    arm's limits; at least 0.2 s."""
+    d = np.abs(dq)
+    T = max(float(np.max(1.875 * d / (speed * V_MAX))),
+            float(np.max(np.sqrt(5.7735 * d / (speed * A_MAX)))), 0.2)
+    return T
+
+
+@dataclass
+class Recording:
+    """Every robot state of one trial as the callback saw it (M ticks): time (M,) [s] the
+    robot's stamp; q, dq, tau_J (M, 7) [rad, rad/s, N m] (tau_J includes gravity); tau (M, 7)
+    [N m] the torque sent (without gravity); tick (M,) [s] the callback's own time from
+    state in to command out; index (M,) the grid sample each state was read as."""
+
+    time: list[float] = field(default_factory=list)
+    q: list[np.ndarray] = field(default_factory=list)
+    dq: list[np.ndarray] = field(default_factory=list)
+    tau_J: list[np.ndarray] = field(default_factory=list)
+    tau: list[np.ndarray] = field(default_factory=list)
+    tick: list[float] = field(default_factory=list)
+    index: list[int] = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(getattr(self, k)) for k in
+                ("time", "q", "dq", "tau_J", "tau", "tick", "index")}
+
+
+def cycles(index: np.ndarray, N: int) -> tuple[int, int]:
+    """(missed, extra) 1 ms cycles of a trial whose states were read as grid samples
+    `index`: missed = samples 0..N never read; extra = states read for a sample already
+    read."""
+    seen = np.unique(index[(index >= 0) & (index <= N)])
+    return int(N + 1 - len(seen)), int(len(index) - len(seen))
+
+
+class FrankaArm:
+    """The player of `plant.type: franka`: `arm(command)` homes the arm to the command's
+    q0, plays it and returns the measured log; `close()` (or `with`) releases the arm."""
+
+    def __init__(self, cfg: FrankaCfg, joint_names: tuple[str, ...], out_dir: Path) -> None:
+        self.cfg = cfg
+        self.names = joint_names
+        self.out_dir = Path(out_dir)
+        self.plf = import_client(cfg.client)
+        self.robot: Any = None
+        self.model: Any = None
+
+    def __enter__(self) -> "FrankaArm":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self.robot = self.model = None  # libfranka disconnects when the Robot is freed
+
+    # ---- one trial ----------------------------------------------------------------------
+    def __call__(self, command: Command) -> MeasuredLog:
+        try:
+            return self._play(command)
+        except RobotFailed:
+            self.close()
+            raise
+        except (RuntimeError, OSError) as exc:  # every libfranka exception is a RuntimeError
+            self.close()  # a broken connection is not reused: the next trial reconnects
+            raise RobotFailed(f"trial {command.iteration}: {exc}") from exc
+
+    def _connect(self) -> None:
+        if self.robot is not None:
+            return
+        c, plf = self.cfg, self.plf
+        check_reachable(c.host, c.connect_timeout)
+        rt = plf.RealtimeConfig.kEnforce if c.realtime == "enforce" else \
+            plf.RealtimeConfig.kIgnore
+        try:
+            self.robot = plf.Robot(c.host, rt)
+        except plf.RealtimeException as exc:
+            raise RobotFailed(f"{exc}: a real arm needs a realtime kernel (PREEMPT_RT); for "
+                              "a simulator set plant.franka.realtime: ignore") from None
+        self.model = self.robot.load_model() if c.interface == "joint_impedance" else None
+
+    def _play(self, command: Command) -> MeasuredLog:
+        self._connect()
+        if self.cfg.recover:
+            self.robot.automatic_error_recovery()
+        ctl = self.robot.start_torque_control()
+        Kp, Kv = np.asarray(command.Kp, float), np.asarray(command.Kv, float)
+        if self.cfg.interface == "joint_impedance":
+            Kp, Kv = np.diag(self.cfg.stiffness), np.diag(self.cfg.damping)
+        self._home(ctl, command.q0, Kp, Kv)
+        rec = self._trial(ctl, command, Kp, Kv)
+        return self._measured(command, rec)
+
+    def _home(self, ctl: Any, q0: np.ndarray, Kp: np.ndarray, Kv: np.ndarray) -> None:
+        """Move to q0 and wait there at rest; RobotFailed if it ends outside the tolerance
+        (the control keeps running: the trial follows in the same torque control)."""
+        plf, c = self.plf, self.cfg
+        state, _ = ctl.readOnce()
+        t0, q_start = state.time.to_sec(), np.array(state.q)
+        dq_total = q0 - q_start
+        T = quintic_time(dq_total, c.speed_factor)
+        integral = np.zeros(7)
+        rest = 0
+        while True:
+            tau_s = state.time.to_sec() - t0
+            x = min(tau_s / T, 1.0)
+            s = x ** 3 * (10 - 15 * x + 6 * x * x)
+            ds = 30 * x * x * (1 - x) ** 2 / T
+            q_d, v_d = q_start + dq_total * s, dq_total * ds
+            q, dq = np.array(state.q), np.array(state.dq)
+            e = q_d - q
+            integral = np.clip(integral + KI_PER_KP * (Kp @ e) * PERIOD, -I_MAX, I_MAX)
+            err = float(np.max(np.abs(q0 - q)))
+            rest = rest + 1 if x >= 1.0 and np.max(np.abs(dq)) < REST_SPEED else 0
+            at_rest = rest >= REST_TICKS and err <= c.start_tolerance / 4
+            if at_rest or tau_s > T + c.settle_time:
+                break
+            ctl.writeOnce(plf.Torques((Kp @ e + Kv @ (v_d - dq) + integral).tolist()))
+            state, _ = ctl.readOnce()
+        self._held = integral  # handed to the trial's first ticks, then faded out
+        j = int(np.argmax(np.abs(q0 - q)))
+        if err > c.start_tolerance or np.max(np.abs(dq)) > 10 * REST_SPEED:
+            ctl.writeOnce(self._finished(Kp @ (q0 - q) - Kv @ dq))
+            raise RobotFailed(
+                f"the arm did not come to rest at q0: after the move and {c.settle_time:g} s "
+                f"at q0 it is {err:.4g} rad from q0 at joint {self.names[j]} (largest speed "
+                f"{np.max(np.abs(dq)):.3g} rad/s; plant.franka.start_tolerance "
+                f"{c.start_tolerance:g} rad). Check that nothing blocks the arm, or raise "
+                "plant.franka.settle_time / start_tolerance")
+        self._state = state
+
+    def _finished(self, tau: np.ndarray) -> Any:
+        cmd = self.plf.Torques(tau.tolist())
+        cmd.motion_finished = True
+        return cmd
+
+    def _trial(self, ctl: Any, command: Command, Kp: np.ndarray, Kv: np.ndarray
+               ) -> Recording:
+        """Play the command from the state the homing ended in; one tick per robot state."""
+        plf = self.plf
+        u, q_ref, v_ref = (np.ascontiguousarray(command.command, float),
+                           np.ascontiguousarray(command.q_ref, float),
+                           np.ascontiguousarray(command.v_ref, float))
+        N = len(u)
+        held = self._held
+        fade = np.linspace(1.0, 0.0, min(N, 100))  # the homing's integral torque, faded out
+        coriolis = self.model.coriolis if self.model is not None else None
+        rec = Recording()
+        state = self._state
+        t0 = state.time.to_sec()
+        perf = time.perf_counter
+        while True:
+            start = perf()
+            t = state.time.to_sec()
+            k = int(round((t - t0) / PERIOD))
+            q, dq = np.array(state.q), np.array(state.dq)
+            kk = min(k, N)
+            tau = Kp @ (q_ref[kk] - q) + Kv @ (v_ref[kk] - dq)
+            if k < N:
+                tau += u[k]
+                if k < len(fade):
+                    tau += fade[k] * held
+            if coriolis is not None:
+                tau += np.array(coriolis(state))
+            cmd = plf.Torques(tau.tolist())
+            if k >= N:
+                cmd.motion_finished = True
+            ctl.writeOnce(cmd)
+            rec.tick.append(perf() - start)
+            rec.time.append(t)
+            rec.index.append(k)
+            rec.q.append(q)
+            rec.dq.append(dq)
+            rec.tau_J.append(np.array(state.tau_J))
+            rec.tau.append(tau)
+            if k >= N:
+                return rec
+            state, _ = ctl.readOnce()
+
+    def _measured(self, command: Command, rec: Recording) -> MeasuredLog:
+        """Store the raw states; the trial on the grid (first state per sample) as a log."""
+        raw = rec.arrays()
+        N = len(command.command)
+        missed, extra = cycles(raw["index"], N)
+        tick_us = raw["tick"] * 1e6
+        (self.out_dir / ROBOT_DIR).mkdir(parents=True, exist_ok=True)
+        path = self.out_dir / ROBOT_DIR / f"trial_{command.iteration:04d}_states.npz"
+        np.savez(path, **raw, joint_names=np.array(self.names), missed=missed, extra=extra)
+        log.info("trial %d on the arm: %d states for %d samples, %d missed and %d extra "
+                 "cycles; callback median %.0f us, p99 %.0f us", command.iteration,
+                 len(raw["index"]), N + 1, missed, extra, np.median(tick_us),
+                 np.percentile(tick_us, 99))
+        if missed or extra:
+            log.warning("trial %d: %d missed and %d extra 1 ms cycles (robot time stamps); "
+                        "the missed samples are interpolated", command.iteration, missed,
+                        extra)
+        index = raw["index"]
+        keep = np.zeros(len(index), bool)
+        _, first = np.unique(index, return_index=True)
+        keep[first] = True
+        keep &= (index >= 0) & (index <= N)
+        t = index[keep] * PERIOD
+        return MeasuredLog(t, raw["q"][keep], raw["dq"][keep], raw["tau"][keep], self.names,
+                           f"franka {self.cfg.host} trial {command.iteration}", 0.0)
+
+
+def franka_player(cfg: Config, joint_names: tuple[str, ...], out_dir: Path) -> FrankaArm:
+    """The player of a config with `plant.type: franka` (ConfigError for what it cannot
+    play, or without the client library)."""
+    assert cfg.plant.franka is not None
+    check_config(cfg, len(joint_names))
+    return FrankaArm(cfg.plant.franka, joint_names, out_dir)
