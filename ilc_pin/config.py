@@ -226,7 +226,8 @@ class FrankaCfg(Strict):
     the move to q0; start_tolerance [rad]: the largest |q - q0| at the end of that move for
     a trial to start; settle_time [s]: the longest wait at q0 for the arm to come to rest;
     recover: run libfranka's automatic error recovery before every trial; connect_timeout
-    [s]: how long to wait for the FCI server to answer."""
+    [s]: how long to wait for the FCI server to answer (at most 5 s; with the handshake
+    probe a missing or silent server is reported within 10 s)."""
 
     host: str
     client: Literal["pylibfranka"] = "pylibfranka"
@@ -238,7 +239,7 @@ class FrankaCfg(Strict):
     start_tolerance: PositiveFloat = 1e-3
     settle_time: PositiveFloat = 3.0
     recover: bool = True
-    connect_timeout: Annotated[float, Field(gt=0.0, le=10.0)] = 3.0
+    connect_timeout: Annotated[float, Field(gt=0.0, le=5.0)] = 3.0
 
     @model_validator(mode="after")
     def _gains(self) -> "FrankaCfg":

@@ -116,6 +116,35 @@ def check_reachable(host: str, timeout: float) -> None:
             "start the simulator (franky-sim --hostname HOST -s mujoco)") from None
 
 
+#: The handshake probe: connect with libfranka in a child process, which can be stopped
+#: (libfranka's own connect holds the interpreter and waits without a limit for a server that
+#: accepts the connection and never answers).
+PROBE = ("import sys, {client} as f\n"
+         "try:\n    f.Robot(sys.argv[1], f.RealtimeConfig.kIgnore)\n"
+         "except Exception as e:\n    print(e); sys.exit(1)\n")
+
+
+def check_handshake(host: str, timeout: float, client: str = "pylibfranka") -> None:
+    """RobotFailed (with libfranka's message) unless libfranka connects to host within
+    `timeout` s (a few tenths more for starting the child)."""
+    import subprocess
+    import sys
+
+    argv = [sys.executable, "-c", PROBE.format(client=client), host]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        out, _ = proc.communicate(timeout=timeout + 2.0)  # + the child's import of libfranka
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        raise RobotFailed(
+            f"{host}:{FCI_PORT} accepts connections but libfranka's handshake got no answer "
+            f"within {timeout:g} s: is it a Franka arm (or franky-sim)? Check "
+            "plant.franka.host") from None
+    if proc.returncode != 0:
+        raise RobotFailed(f"libfranka cannot connect to {host}: {out.strip()}")
+
+
 def quintic_time(dq: np.ndarray, speed: float) -> float:
     """Duration [s] of a rest-to-rest quintic over joint distances dq (7,) [rad] whose peak
     velocity (15/8 |dq| / T) and acceleration (5.77 |dq| / T^2) stay within `speed` of the
@@ -191,6 +220,7 @@ class FrankaArm:
             return
         c, plf = self.cfg, self.plf
         check_reachable(c.host, c.connect_timeout)
+        check_handshake(c.host, c.connect_timeout, c.client)
         rt = plf.RealtimeConfig.kEnforce if c.realtime == "enforce" else \
             plf.RealtimeConfig.kIgnore
         try:

@@ -1,0 +1,214 @@
+"""The Franka plant against a real FCI stack: `ilc-pin run` drives franky-sim (MuJoCo on the
+FR3, gravity added by the robot) through libfranka (pylibfranka), in a loopback-only network
+namespace; learning, a robot that dies mid-trial, resume, the start-state check and the
+errors for a missing server or client library."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+import pytest
+import yaml
+
+from fci_sim import Namespace, Simulator  # tests/fci_sim.py
+
+pytest.importorskip("pylibfranka")
+pytest.importorskip("franky_sim")
+
+ROOT = Path(__file__).resolve().parent.parent
+TORQUE = ROOT / "configs" / "robot" / "fr3_torque_circle.yaml"
+IMPEDANCE = ROOT / "configs" / "robot" / "fr3_impedance_circle.yaml"
+#: Short trials: half the circle in 1 s (the simulator runs at 0.3-1x real time); the arm
+#: ends away from q0, so every trial starts with a real move home.
+SHORT = ["--set", "plant.franka.host=127.0.0.1", "--set", "plant.franka.realtime=ignore",
+         "--set", "time.T=1.0"]
+
+
+@pytest.fixture
+def ns() -> Iterator[Namespace]:
+    ns = Namespace()
+    try:
+        yield ns
+    finally:
+        ns.stop()
+
+
+@pytest.fixture
+def sim(ns: Namespace, tmp_path: Path) -> Iterator[Simulator]:
+    s = Simulator(ns, tmp_path / "sim.log")
+    try:
+        yield s
+    finally:
+        s.stop()
+
+
+def ilc_pin(ns: Namespace, *args: str) -> list[str]:
+    return ns.argv([sys.executable, "-m", "ilc_pin", *args])
+
+
+def run(ns: Namespace, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    env = os.environ | {"PYTHONPATH": str(ROOT)}
+    return subprocess.run(ilc_pin(ns, *args), capture_output=True, text=True, timeout=timeout,
+                          env=env, cwd=ROOT)
+
+
+def summary(out: Path) -> dict[str, Any]:
+    return json.loads((out / "summary.json").read_text())
+
+
+def trials(out: Path) -> list[Path]:
+    return sorted((out / "trials").glob("*.npz")) if (out / "trials").is_dir() else []
+
+
+@pytest.mark.slow
+def test_norm_optimal_ilc_on_the_simulated_fr3_lowers_J_fifty_fold_in_two_updates(
+        ns: Namespace, sim: Simulator, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    r = run(ns, "run", str(TORQUE), "--out", str(out), *SHORT,
+            "--set", "stop.max_iterations=2")
+    assert r.returncode == 0, r.stderr
+    s = summary(out)
+    J = s["J"]
+    assert len(J) == 3 and J[2] < J[0] / 50, J
+    raw = np.load(out / "robot" / "trial_0002_states.npz")
+    # every robot state recorded, the grid read from robot time (1 ms per state)
+    assert len(raw["time"]) >= 1001 and int(raw["missed"]) <= 2
+    assert np.allclose(np.diff(raw["time"])[np.diff(raw["index"]) == 1], 1e-3, atol=1e-6)
+    # tau_J includes the gravity the robot adds: joint 2 holds the arm up
+    assert abs(raw["tau_J"][0, 1]) > 5.0 > abs(raw["tau"][0, 1])
+
+
+@pytest.mark.slow
+def test_a_simulator_killed_mid_trial_stops_the_run_as_robot_failed_and_resume_continues(
+        ns: Namespace, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    env = os.environ | {"PYTHONPATH": str(ROOT)}
+    sim = Simulator(ns, tmp_path / "sim1.log")
+    proc = None
+    try:
+        proc = subprocess.Popen(ilc_pin(ns, "run", str(TORQUE), "--out", str(out), *SHORT,
+                                        "--set", "stop.max_iterations=3"),
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env=env, cwd=ROOT)
+        deadline = time.monotonic() + 200
+        while not (out / "commands" / "command_0001.npz").is_file():  # trial 1 is due
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.05)
+        time.sleep(1.0)  # homing and into the trial
+        sim.kill()
+        stdout, stderr = proc.communicate(timeout=60)
+        assert proc.returncode == 1, stderr
+    finally:
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        sim.stop()
+    s = summary(out)
+    assert s["stop_reason"] == "robot_failed"
+    assert "libfranka" in s["stop_detail"] and "trial 1" in s["stop_detail"], s["stop_detail"]
+    assert len(trials(out)) == 1
+    sim = Simulator(ns, tmp_path / "sim2.log")
+    try:
+        r = run(ns, "run", str(TORQUE), "--out", str(out), *SHORT,
+                "--set", "stop.max_iterations=3", "--resume")
+    finally:
+        sim.stop()
+    assert r.returncode == 0, r.stderr
+    s = summary(out)
+    assert len(trials(out)) == 4 and s["stop_reason"] in ("max_iterations", "converged")
+    assert s["J"][-1] < s["J"][0] / 50
+
+
+def test_an_arm_that_cannot_settle_within_the_start_tolerance_plays_no_trial(
+        ns: Namespace, sim: Simulator, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    r = run(ns, "run", str(TORQUE), "--out", str(out), *SHORT,
+            "--set", "plant.franka.start_tolerance=1e-7",
+            "--set", "plant.franka.settle_time=0.3")
+    assert r.returncode == 1
+    s = summary(out)
+    assert s["stop_reason"] == "robot_failed" and s["iterations"] == 0
+    assert "did not come to rest at q0" in s["stop_detail"]
+    assert "rad from q0 at joint" in s["stop_detail"]
+    assert not (out / "robot" / "trial_0000_states.npz").exists()
+
+
+def test_no_simulator_listening_is_reported_within_ten_seconds(
+        ns: Namespace, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    start = time.monotonic()
+    r = run(ns, "run", str(TORQUE), "--out", str(out), *SHORT, timeout=60)
+    took = time.monotonic() - start
+    assert r.returncode == 1 and "no FCI server at 127.0.0.1:1337" in r.stderr, r.stderr
+    assert took < 10.0 + 5.0  # 10 s for the robot side, the rest is ilc-pin's start-up
+    assert summary(out)["stop_reason"] == "robot_failed"
+
+
+def test_a_server_that_accepts_but_never_answers_is_reported_within_ten_seconds(
+        ns: Namespace, tmp_path: Path) -> None:
+    server = subprocess.Popen(ns.argv([sys.executable, "-c", (
+        "import socket, time\n"
+        "s = socket.socket(); s.bind(('127.0.0.1', 1337)); s.listen(8)\n"
+        "print('listening', flush=True)\n"
+        "c = [s.accept() for _ in range(8)]\n")]), stdout=subprocess.PIPE, text=True)
+    try:
+        assert server.stdout is not None and server.stdout.readline().strip() == "listening"
+        out = tmp_path / "run"
+        start = time.monotonic()
+        r = run(ns, "run", str(TORQUE), "--out", str(out), *SHORT, timeout=60)
+        took = time.monotonic() - start
+    finally:
+        server.kill()
+        server.wait()
+    assert r.returncode == 1 and "handshake got no answer" in r.stderr, r.stderr
+    assert took < 10.0 + 5.0
+
+
+def test_realtime_enforce_on_a_kernel_without_realtime_says_how_to_run_a_simulator(
+        ns: Namespace, sim: Simulator, tmp_path: Path) -> None:
+    if Path("/sys/kernel/realtime").is_file():
+        pytest.skip("this kernel is realtime: libfranka accepts enforce")
+    out = tmp_path / "run"
+    r = run(ns, "run", str(TORQUE), "--out", str(out), *SHORT[:2])
+    assert r.returncode == 1
+    detail = summary(out)["stop_detail"]
+    assert "realtime" in detail and "plant.franka.realtime: ignore" in detail
+
+
+def test_a_franka_config_without_the_client_library_names_the_extra(tmp_path: Path) -> None:
+    blocker = tmp_path / "block"
+    blocker.mkdir()
+    (blocker / "pylibfranka.py").write_text("raise ImportError('No module named pylibfranka')\n")
+    env = os.environ | {"PYTHONPATH": f"{blocker}{os.pathsep}{ROOT}"}
+    r = subprocess.run([sys.executable, "-m", "ilc_pin", "run", str(TORQUE), "--out",
+                        str(tmp_path / "run")], capture_output=True, text=True, env=env)
+    assert r.returncode == 2
+    assert "ilc_pin[franka]" in r.stderr and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("change, says", [
+    ({"time": {"dt": 0.002, "T": 1.0}}, "1 kHz"),
+    ({"channel": {"type": "torque"}}, "robot_compensates: [gravity]"),
+    ({"robot": {"source": "ur5"}}, "7 joints"),
+])
+def test_a_config_the_arm_cannot_play_is_refused_before_connecting(
+        tmp_path: Path, change: dict[str, Any], says: str) -> None:
+    data = yaml.safe_load(TORQUE.read_text()) | change
+    if "robot" in change:
+        data["reference"]["start"] = [0.0, -1.571, 1.571, -1.571, -1.571, 0.0]
+        data["feedback"] = {"type": "pd", "Kp": 400.0, "Kv": 40.0}
+        data["learning"]["updates"][0]["Q"] = 1.0
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(data))
+    r = subprocess.run([sys.executable, "-m", "ilc_pin", "run", str(path), "--out",
+                        str(tmp_path / "run")], capture_output=True, text=True,
+                       env=os.environ | {"PYTHONPATH": str(ROOT)})
+    assert r.returncode == 2 and says in r.stderr, r.stderr
