@@ -57,7 +57,7 @@ V_MAX = np.array([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])
 A_MAX = np.array([10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0])
 #: Integral gain of the move to q0, per second, as a multiple of Kp; and the largest
 #: integral torque [N m] (above a joint's friction, below anything that could hurt).
-KI_PER_KP = 2.0
+KI_PER_KP = 10.0
 I_MAX = 5.0
 #: "At rest": |q_dot| below this [rad/s] for REST_TICKS ticks in a row.
 REST_SPEED = 2e-3
@@ -263,7 +263,7 @@ class FrankaArm:
             integral = np.clip(integral + KI_PER_KP * (Kp @ e) * PERIOD, -I_MAX, I_MAX)
             err = float(np.max(np.abs(q0 - q)))
             rest = rest + 1 if x >= 1.0 and np.max(np.abs(dq)) < REST_SPEED else 0
-            at_rest = rest >= REST_TICKS and err <= c.start_tolerance / 4
+            at_rest = rest >= REST_TICKS and err <= c.start_tolerance / 2
             if at_rest or tau_s > T + c.settle_time:
                 break
             ctl.writeOnce(plf.Torques((Kp @ e + Kv @ (v_d - dq) + integral).tolist()))

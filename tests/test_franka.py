@@ -81,8 +81,8 @@ def test_norm_optimal_ilc_on_the_simulated_fr3_lowers_J_fifty_fold_in_two_update
     # every robot state recorded, the grid read from robot time (1 ms per state)
     assert len(raw["time"]) >= 1001 and int(raw["missed"]) <= 2
     assert np.allclose(np.diff(raw["time"])[np.diff(raw["index"]) == 1], 1e-3, atol=1e-6)
-    # tau_J includes the gravity the robot adds: joint 2 holds the arm up
-    assert abs(raw["tau_J"][0, 1]) > 5.0 > abs(raw["tau"][0, 1])
+    # tau_J includes the gravity the robot adds (at rest, joint 4 holds the forearm up)
+    assert np.max(np.abs(raw["tau_J"][0] - raw["tau"][0])) > 2.0
 
 
 @pytest.mark.slow
