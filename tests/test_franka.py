@@ -68,10 +68,11 @@ def trials(out: Path) -> list[Path]:
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("config", [TORQUE, IMPEDANCE], ids=["torque", "joint_impedance"])
 def test_norm_optimal_ilc_on_the_simulated_fr3_lowers_J_fifty_fold_in_two_updates(
-        ns: Namespace, sim: Simulator, tmp_path: Path) -> None:
+        ns: Namespace, sim: Simulator, tmp_path: Path, config: Path) -> None:
     out = tmp_path / "run"
-    r = run(ns, "run", str(TORQUE), "--out", str(out), *SHORT,
+    r = run(ns, "run", str(config), "--out", str(out), *SHORT,
             "--set", "stop.max_iterations=2")
     assert r.returncode == 0, r.stderr
     s = summary(out)
@@ -198,6 +199,9 @@ def test_a_franka_config_without_the_client_library_names_the_extra(tmp_path: Pa
     ({"time": {"dt": 0.002, "T": 1.0}}, "1 kHz"),
     ({"channel": {"type": "torque"}}, "robot_compensates: [gravity]"),
     ({"robot": {"source": "ur5"}}, "7 joints"),
+    ({"plant": {"type": "franka", "franka": {
+        "host": "127.0.0.1", "interface": "joint_impedance", "stiffness": [300.0] * 7,
+        "damping": [40.0] * 7}}}, "the learner's closed-loop model is the impedance"),
 ])
 def test_a_config_the_arm_cannot_play_is_refused_before_connecting(
         tmp_path: Path, change: dict[str, Any], says: str) -> None:
