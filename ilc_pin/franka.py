@@ -159,20 +159,25 @@ def quintic_time(dq: np.ndarray, speed: float) -> float:
 class Recording:
     """Every robot state of one trial as the callback saw it (M ticks): time (M,) [s] the
     robot's stamp; q, dq, tau_J (M, 7) [rad, rad/s, N m] (tau_J includes gravity); tau (M, 7)
-    [N m] the torque sent (without gravity); tick (M,) [s] the callback's own time from
-    state in to command out; index (M,) the grid sample each state was read as."""
+    [N m] the torque sent (without gravity); tick (M,) [s] the callback's own time, from
+    the state read to the command handed to libfranka (its sending excluded); index (M,)
+    the grid sample each state was read as."""
 
     time: list[float] = field(default_factory=list)
-    q: list[np.ndarray] = field(default_factory=list)
-    dq: list[np.ndarray] = field(default_factory=list)
-    tau_J: list[np.ndarray] = field(default_factory=list)
+    q: list[Any] = field(default_factory=list)
+    dq: list[Any] = field(default_factory=list)
+    tau_J: list[Any] = field(default_factory=list)
     tau: list[np.ndarray] = field(default_factory=list)
     tick: list[float] = field(default_factory=list)
     index: list[int] = field(default_factory=list)
+    #: wall and robot time [s] of the move to q0 (home_*) and wall time of the trial
+    timing: dict[str, float] = field(default_factory=dict)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {k: np.asarray(getattr(self, k)) for k in
-                ("time", "q", "dq", "tau_J", "tau", "tick", "index")}
+        return {k: np.asarray(getattr(self, k), float) for k in
+                ("time", "q", "dq", "tau_J", "tau", "tick")} | {
+                "index": np.asarray(self.index, int)} | {
+                k: np.float64(v) for k, v in self.timing.items()}
 
 
 def cycles(index: np.ndarray, N: int) -> tuple[int, int]:
@@ -238,8 +243,12 @@ class FrankaArm:
         Kp, Kv = np.asarray(command.Kp, float), np.asarray(command.Kv, float)
         if self.cfg.interface == "joint_impedance":
             Kp, Kv = np.diag(self.cfg.stiffness), np.diag(self.cfg.damping)
+        wall = time.perf_counter()
         self._home(ctl, command.q0, Kp, Kv)
+        home_wall = time.perf_counter() - wall
         rec = self._trial(ctl, command, Kp, Kv)
+        rec.timing = {"home_wall_s": home_wall, "home_robot_s": self._home_robot,
+                      "trial_wall_s": time.perf_counter() - wall - home_wall}
         return self._measured(command, rec)
 
     def _home(self, ctl: Any, q0: np.ndarray, Kp: np.ndarray, Kv: np.ndarray) -> None:
@@ -269,6 +278,7 @@ class FrankaArm:
             ctl.writeOnce(plf.Torques((Kp @ e + Kv @ (v_d - dq) + integral).tolist()))
             state, _ = ctl.readOnce()
         self._held = integral  # handed to the trial's first ticks, then faded out
+        self._home_robot = state.time.to_sec() - t0
         j = int(np.argmax(np.abs(q0 - q)))
         if err > c.start_tolerance or np.max(np.abs(dq)) > 10 * REST_SPEED:
             ctl.writeOnce(self._finished(Kp @ (q0 - q) - Kv @ dq))
@@ -287,43 +297,44 @@ class FrankaArm:
 
     def _trial(self, ctl: Any, command: Command, Kp: np.ndarray, Kv: np.ndarray
                ) -> Recording:
-        """Play the command from the state the homing ended in; one tick per robot state."""
+        """Play the command from the state the homing ended in; one tick per robot state.
+
+        Per tick: tau = base_k - [Kp Kv] [q; q_dot] (+ Coriolis), base_k = command_k +
+        Kp q_ref_k + Kv v_ref_k (+ the homing's integral torque, faded out over 0.1 s),
+        precomputed; from sample N on, base_N without the command (hold at the end)."""
         plf = self.plf
-        u, q_ref, v_ref = (np.ascontiguousarray(command.command, float),
-                           np.ascontiguousarray(command.q_ref, float),
-                           np.ascontiguousarray(command.v_ref, float))
-        N = len(u)
-        held = self._held
-        fade = np.linspace(1.0, 0.0, min(N, 100))  # the homing's integral torque, faded out
+        N = len(command.command)
+        base = np.asarray(command.q_ref, float) @ Kp.T + np.asarray(command.v_ref, float) @ Kv.T
+        base[:N] += np.asarray(command.command, float)
+        n_fade = min(N, 100)
+        base[:n_fade] += np.linspace(1.0, 0.0, n_fade)[:, None] * self._held[None, :]
+        K = np.ascontiguousarray(np.hstack([Kp, Kv]))
         coriolis = self.model.coriolis if self.model is not None else None
         rec = Recording()
         state = self._state
         t0 = state.time.to_sec()
-        perf = time.perf_counter
+        perf, array, Torques = time.perf_counter, np.array, plf.Torques
+        ticks, times, index, qs, dqs, taus, tau_Js = (rec.tick, rec.time, rec.index, rec.q,
+                                                      rec.dq, rec.tau, rec.tau_J)
         while True:
             start = perf()
             t = state.time.to_sec()
-            k = int(round((t - t0) / PERIOD))
-            q, dq = np.array(state.q), np.array(state.dq)
-            kk = min(k, N)
-            tau = Kp @ (q_ref[kk] - q) + Kv @ (v_ref[kk] - dq)
-            if k < N:
-                tau += u[k]
-                if k < len(fade):
-                    tau += fade[k] * held
+            k = int(round((t - t0) * 1000.0))
+            q, dq = state.q, state.dq
+            tau = base[k if k < N else N] - K @ array(q + dq)
             if coriolis is not None:
-                tau += np.array(coriolis(state))
-            cmd = plf.Torques(tau.tolist())
+                tau += array(coriolis(state))
+            cmd = Torques(tau.tolist())
             if k >= N:
                 cmd.motion_finished = True
+            ticks.append(perf() - start)
             ctl.writeOnce(cmd)
-            rec.tick.append(perf() - start)
-            rec.time.append(t)
-            rec.index.append(k)
-            rec.q.append(q)
-            rec.dq.append(dq)
-            rec.tau_J.append(np.array(state.tau_J))
-            rec.tau.append(tau)
+            times.append(t)
+            index.append(k)
+            qs.append(q)
+            dqs.append(dq)
+            tau_Js.append(state.tau_J)
+            taus.append(tau)
             if k >= N:
                 return rec
             state, _ = ctl.readOnce()
