@@ -216,9 +216,20 @@ class FrankaArm:
         except RobotFailed:
             self.close()
             raise
-        except (RuntimeError, OSError) as exc:  # every libfranka exception is a RuntimeError
+        except Exception as exc:
+            if not self._from_libfranka(exc):
+                raise  # a bug here is not the robot's failure
             self.close()  # a broken connection is not reused: the next trial reconnects
             raise RobotFailed(f"trial {command.iteration}: {exc}") from exc
+
+    def _from_libfranka(self, exc: Exception) -> bool:
+        """libfranka's exceptions: its classes, or a RuntimeError with its message prefix."""
+        names = ("FrankaException", "NetworkException", "ControlException",
+                 "CommandException", "RealtimeException", "InvalidOperationException")
+        classes = tuple(c for c in (getattr(self.plf, n, None) for n in names)
+                        if isinstance(c, type))
+        return isinstance(exc, classes) or (isinstance(exc, RuntimeError)
+                                            and str(exc).startswith("libfranka"))
 
     def _connect(self) -> None:
         if self.robot is not None:

@@ -216,3 +216,31 @@ def test_a_config_the_arm_cannot_play_is_refused_before_connecting(
                         str(tmp_path / "run")], capture_output=True, text=True,
                        env=os.environ | {"PYTHONPATH": str(ROOT)})
     assert r.returncode == 2 and says in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("speed", [0.05, 0.2, 1.0])
+def test_the_move_to_q0_stays_within_the_speed_factor_of_every_joint_limit(speed: float
+                                                                          ) -> None:
+    from ilc_pin.franka import A_MAX, V_MAX, quintic_time
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        dq = rng.uniform(-2.0, 2.0, 7) * rng.integers(0, 2, 7)
+        T = quintic_time(dq, speed)
+        x = np.linspace(0.0, 1.0, 20001)
+        v = np.outer(30 * x**2 * (1 - x) ** 2 / T, dq)  # the path the homing plays
+        a = np.outer((60 * x - 180 * x**2 + 120 * x**3) / T**2, dq)
+        assert np.all(np.abs(v).max(axis=0) <= speed * V_MAX * (1 + 1e-9))
+        assert np.all(np.abs(a).max(axis=0) <= speed * A_MAX * (1 + 1e-6))
+        # and not needlessly slow: one joint is at its velocity or acceleration limit
+        assert T == 0.2 or np.any(np.isclose(np.abs(v).max(axis=0), speed * V_MAX, rtol=1e-3)
+                                  | np.isclose(np.abs(a).max(axis=0), speed * A_MAX, rtol=1e-3))
+
+
+def test_missed_and_extra_cycles_are_counted_from_the_robot_time_index() -> None:
+    from ilc_pin.franka import cycles
+
+    assert cycles(np.arange(11), 10) == (0, 0)
+    assert cycles(np.array([0, 1, 3, 4, 5, 6, 7, 8, 9, 10]), 10) == (1, 0)
+    assert cycles(np.array([0, 1, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10]), 10) == (0, 1)
+    assert cycles(np.array([0, 2, 2, 5, 10]), 10) == (7, 1)
