@@ -29,6 +29,7 @@ finished trial kept, and `--resume` plays the pending command again.
 
 from __future__ import annotations
 
+import gc
 import importlib
 import logging
 import socket
@@ -257,7 +258,13 @@ class FrankaArm:
         wall = time.perf_counter()
         self._home(ctl, command.q0, Kp, Kv)
         home_wall = time.perf_counter() - wall
-        rec = self._trial(ctl, command, Kp, Kv)
+        collecting = gc.isenabled()
+        gc.disable()  # no collector pause inside the 1 kHz loop (the trial allocates little)
+        try:
+            rec = self._trial(ctl, command, Kp, Kv)
+        finally:
+            if collecting:
+                gc.enable()
         rec.timing = {"home_wall_s": home_wall, "home_robot_s": self._home_robot,
                       "trial_wall_s": time.perf_counter() - wall - home_wall}
         return self._measured(command, rec)
