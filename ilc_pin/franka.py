@@ -7,9 +7,9 @@ format, lock); this module is the player that plays one command on the arm:
 
 1. before the trial: libfranka's automatic error recovery (`recover`), then a move to q0
    in torque control: a quintic joint path timed for `speed_factor` of the arm's velocity
-   and acceleration limits, tracked by the trial's joint PD plus an integral term (it
-   clears the static error that joint friction leaves), and a wait at q0 until the arm is
-   at rest; if it is not within `start_tolerance` of q0 by `settle_time`, the trial is not
+   and acceleration limits, tracked by the trial's joint PD, and a wait at q0 (with an
+   integral term that clears the static error joint friction leaves) until the arm is at
+   rest; if it is not within `start_tolerance` of q0 by `settle_time`, the trial is not
    played and the run stops saying by how much it missed;
 2. the trial: a 1 kHz callback, indexed by the ROBOT's time stamp (never the wall clock),
    sends tau_k = command_k + Kp (q_ref_k - q) + Kv (v_ref_k - q_dot) (torque interface;
@@ -287,7 +287,8 @@ class FrankaArm:
             q_d, v_d = q_start + dq_total * s, dq_total * ds
             q, dq = np.array(state.q), np.array(state.dq)
             e = q_d - q
-            integral = np.clip(integral + KI_PER_KP * (Kp @ e) * PERIOD, -I_MAX, I_MAX)
+            if x >= 1.0:  # at q0: the integral clears what friction leaves (no wind-up before)
+                integral = np.clip(integral + KI_PER_KP * (Kp @ e) * PERIOD, -I_MAX, I_MAX)
             err = float(np.max(np.abs(q0 - q)))
             rest = rest + 1 if x >= 1.0 and np.max(np.abs(dq)) < REST_SPEED else 0
             at_rest = rest >= REST_TICKS and err <= c.start_tolerance / 2
