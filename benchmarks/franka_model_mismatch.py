@@ -27,8 +27,8 @@ import pinocchio as pin
 import franky_sim
 from franky_sim.base_simulator import RobotParameters
 
-from ilc_pin.config import RobotCfg
-from ilc_pin.experiment import build_robot
+from ilc_pin.config.sections import RobotCfg
+from ilc_pin.model.build import build_robot
 
 ASSETS = Path(franky_sim.__file__).parent / "assets"
 STATES = 20

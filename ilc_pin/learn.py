@@ -75,8 +75,8 @@ def run_config(config_path: "str | Path | Config", out: str | Path | None = None
 
             return run_external(cfg, out_dir, resume, on_trial), out_dir
         if cfg.plant.type == "franka":  # the same, each trial played on the arm
-            from .external import run_external
-            from .franka import franka_player
+            from ilc_pin.session.external import run_external
+            from ilc_pin.session.franka import franka_player
 
             with franka_player(cfg, tuple(experiment.robot.joint_names), out_dir) as arm:
                 return run_external(cfg, out_dir, resume, on_trial, player=arm), out_dir

@@ -221,7 +221,7 @@ def test_a_config_the_arm_cannot_play_is_refused_before_connecting(
 @pytest.mark.parametrize("speed", [0.05, 0.2, 1.0])
 def test_the_move_to_q0_stays_within_the_speed_factor_of_every_joint_limit(speed: float
                                                                           ) -> None:
-    from ilc_pin.franka import A_MAX, V_MAX, quintic_time
+    from ilc_pin.session.franka import A_MAX, V_MAX, quintic_time
 
     rng = np.random.default_rng(3)
     for _ in range(20):
@@ -238,7 +238,7 @@ def test_the_move_to_q0_stays_within_the_speed_factor_of_every_joint_limit(speed
 
 
 def test_missed_and_extra_cycles_are_counted_from_the_robot_time_index() -> None:
-    from ilc_pin.franka import cycles
+    from ilc_pin.session.franka import cycles
 
     assert cycles(np.arange(11), 10) == (0, 0)
     assert cycles(np.array([0, 1, 3, 4, 5, 6, 7, 8, 9, 10]), 10) == (1, 0)

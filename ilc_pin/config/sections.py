@@ -241,7 +241,7 @@ class FrankaCfg(Strict):
     recover: bool = True
     connect_timeout: Annotated[float, Field(gt=0.0, le=5.0)] = 3.0
 
-    @model_validator(mode="after")
+    @section_validator(mode="after")
     def _gains(self) -> "FrankaCfg":
         has = (self.stiffness is not None, self.damping is not None)
         if self.interface == "joint_impedance" and not all(has):

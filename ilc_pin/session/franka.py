@@ -41,10 +41,10 @@ from typing import Any
 
 import numpy as np
 
-from .config import Config, FrankaCfg
-from .errors import ConfigError
-from .external import ROBOT_DIR, Command, RobotFailed
-from .measured import MeasuredLog
+from ilc_pin.config.sections import Config, FrankaCfg
+from ilc_pin.errors import ConfigError
+from ilc_pin.io.measured import MeasuredLog
+from ilc_pin.session.external import ROBOT_DIR, Command, RobotFailed
 
 log = logging.getLogger(__name__)
 
@@ -73,7 +73,7 @@ def import_client(client: str = "pylibfranka") -> ModuleType:
         raise ConfigError(
             f"'plant.type': franka drives the arm through libfranka's Python binding "
             f"'{client}', which is not installed ({exc}). Install the optional extra: "
-            "pip install 'ilc_pin[franka]' (pylibfranka and franky-control); to test "
+            "pip install 'ilc_pin[franka]' (it installs pylibfranka); to test "
             "without an arm, 'ilc_pin[test]' adds the franky-sim simulator") from None
 
 
