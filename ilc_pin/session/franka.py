@@ -7,7 +7,8 @@ format, lock); this module is the player that plays one command on the arm:
 
 1. before the trial: libfranka's automatic error recovery (`recover`), then a move to q0
    in torque control: a quintic joint path timed for `speed_factor` of the arm's velocity
-   and acceleration limits, tracked by the trial's joint PD, and a wait at q0 (with an
+   and acceleration limits, tracked with the stiffness and damping of Franka's joint
+   impedance example (`HOME_K`, `HOME_D`), and a wait at q0 (with an
    integral term that clears the static error joint friction leaves) until the arm is at
    rest; if it is not within `start_tolerance` of q0 by `settle_time`, the trial is not
    played and the run stops saying by how much it missed;
@@ -56,7 +57,12 @@ PERIOD = 0.001
 #: move to q0 uses `speed_factor` of them.
 V_MAX = np.array([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])
 A_MAX = np.array([10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0])
-#: Integral gain of the move to q0, per second, as a multiple of Kp; and the largest
+#: Joint stiffness [N m/rad] and damping [N m s/rad] of the move to q0: those of Franka's
+#: joint impedance example (the trial's own gains can be too soft on the wrist: friction
+#: leaves a 40 N m/rad joint 10 mrad off).
+HOME_K = np.array([600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0])
+HOME_D = np.array([50.0, 50.0, 50.0, 50.0, 30.0, 25.0, 15.0])
+#: Integral gain of the move to q0, per second, as a multiple of the stiffness; and the largest
 #: integral torque [N m] (above a joint's friction, below anything that could hurt).
 KI_PER_KP = 10.0
 I_MAX = 5.0
@@ -256,7 +262,7 @@ class FrankaArm:
         if self.cfg.interface == "joint_impedance":
             Kp, Kv = np.diag(self.cfg.stiffness), np.diag(self.cfg.damping)
         wall = time.perf_counter()
-        self._home(ctl, command.q0, Kp, Kv)
+        self._home(ctl, command.q0, np.diag(HOME_K), np.diag(HOME_D))
         home_wall = time.perf_counter() - wall
         collecting = gc.isenabled()
         gc.disable()  # no collector pause inside the 1 kHz loop (the trial allocates little)
