@@ -140,6 +140,43 @@ def test_auto_gains_from_the_learners_panda_model_give_a_stable_first_trial_on_t
     assert s["stop_reason"] != "diverged" and s["J"][0] < 1e-4, s
 
 
+@pytest.mark.slow
+def test_a_trial_the_client_was_too_late_for_is_played_again(ns: Namespace, sim: Simulator,
+                                                             tmp_path: Path) -> None:
+    """The client stopped for 50 ms now and then (SIGSTOP, SIGCONT by its pid) misses robot
+    states, as a descheduled process does: that attempt is kept aside and the trial played
+    again once it misses no more than max_missed_run consecutive cycles."""
+    import signal
+
+    out = tmp_path / "run"
+    env = os.environ | {"PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(ilc_pin(ns, "run", str(TORQUE), "--out", str(out), *SHORT,
+                                    "--set", "stop.max_iterations=0",
+                                    "--set", "plant.franka.retries=20"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env, cwd=ROOT)
+    rejected = out / "robot" / "trial_0000_attempt0_states.npz"
+    try:
+        deadline = time.monotonic() + 120
+        while not rejected.exists() and proc.poll() is None and time.monotonic() < deadline:
+            os.kill(proc.pid, signal.SIGSTOP)
+            time.sleep(0.05)
+            os.kill(proc.pid, signal.SIGCONT)
+            time.sleep(0.3)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGCONT)
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, stderr
+    assert int(np.load(rejected)["longest_gap"]) > 5
+    kept = np.load(out / "robot" / "trial_0000_states.npz")
+    assert int(kept["longest_gap"]) <= 5
+    assert "playing it again" in stderr
+    assert summary(out)["iterations"] == 0 and np.isfinite(summary(out)["J"][0])
+
+
 def test_an_arm_that_cannot_settle_within_the_start_tolerance_plays_no_trial(
         ns: Namespace, sim: Simulator, tmp_path: Path) -> None:
     out = tmp_path / "run"
@@ -251,9 +288,13 @@ def test_the_move_to_q0_stays_within_the_speed_factor_of_every_joint_limit(speed
 
 
 def test_missed_and_extra_cycles_are_counted_from_the_robot_time_index() -> None:
-    from ilc_pin.session.franka import cycles
+    from ilc_pin.session.franka import cycles, longest_gap
 
     assert cycles(np.arange(11), 10) == (0, 0)
     assert cycles(np.array([0, 1, 3, 4, 5, 6, 7, 8, 9, 10]), 10) == (1, 0)
     assert cycles(np.array([0, 1, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10]), 10) == (0, 1)
     assert cycles(np.array([0, 2, 2, 5, 10]), 10) == (7, 1)
+    assert longest_gap(np.arange(11), 10) == 0
+    assert longest_gap(np.array([0, 1, 5, 6, 7, 8, 9, 10]), 10) == 3
+    assert longest_gap(np.array([0, 1, 2, 3, 4, 5, 6, 7, 8]), 10) == 2  # the end
+    assert longest_gap(np.array([3, 4, 5, 6, 7, 8, 9, 10]), 10) == 3  # the start

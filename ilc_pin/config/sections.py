@@ -225,7 +225,9 @@ class FrankaCfg(Strict):
     speed_factor: fraction (0, 1] of the arm's joint velocity and acceleration limits for
     the move to q0; start_tolerance [rad]: the largest |q - q0| at the end of that move for
     a trial to start; settle_time [s]: the longest wait at q0 for the arm to come to rest;
-    recover: run libfranka's automatic error recovery before every trial; connect_timeout
+    recover: run libfranka's automatic error recovery before every trial; max_missed_run:
+    the most consecutive 1 ms cycles a trial may miss (the client late for the robot's
+    state; more is played again, at most `retries` times); connect_timeout
     [s]: how long to wait for the FCI server to answer (at most 5 s; with the handshake
     probe a missing or silent server is reported within 10 s)."""
 
@@ -239,6 +241,8 @@ class FrankaCfg(Strict):
     start_tolerance: PositiveFloat = 1e-3
     settle_time: PositiveFloat = 3.0
     recover: bool = True
+    max_missed_run: Annotated[int, Field(ge=0, le=10)] = 5
+    retries: Annotated[int, Field(ge=0)] = 2
     connect_timeout: Annotated[float, Field(gt=0.0, le=5.0)] = 3.0
 
     @section_validator(mode="after")

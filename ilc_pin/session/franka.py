@@ -195,6 +195,16 @@ def cycles(index: np.ndarray, N: int) -> tuple[int, int]:
     return int(N + 1 - len(seen)), int(len(index) - len(seen))
 
 
+def longest_gap(index: np.ndarray, N: int) -> int:
+    """The longest run of consecutive grid samples 0..N never read (missed cycles)."""
+    read = np.zeros(N + 1, bool)
+    inside = index[(index >= 0) & (index <= N)]
+    read[inside] = True
+    edges = np.diff(np.concatenate([[0], (~read).astype(int), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return int((ends - starts).max()) if len(starts) else 0
+
+
 class FrankaArm:
     """The player of `plant.type: franka`: `arm(command)` homes the arm to the command's
     q0, plays it and returns the measured log; `close()` (or `with`) releases the arm."""
@@ -254,6 +264,27 @@ class FrankaArm:
         self.model = self.robot.load_model() if c.interface == "joint_impedance" else None
 
     def _play(self, command: Command) -> MeasuredLog:
+        """Play the command; again (from the move to q0) while a trial misses more than
+        `max_missed_run` consecutive cycles, at most `retries` times."""
+        c = self.cfg
+        for attempt in range(c.retries + 1):
+            rec = self._attempt(command)
+            N = len(command.command)
+            gap = longest_gap(np.asarray(rec.index, int), N)
+            if gap <= c.max_missed_run:
+                return self._measured(command, rec)
+            self._store(command, rec, f"_attempt{attempt}")
+            log.warning("trial %d: %d consecutive 1 ms cycles missed (plant.franka."
+                        "max_missed_run %d): playing it again", command.iteration, gap,
+                        c.max_missed_run)
+        raise RobotFailed(
+            f"trial {command.iteration}: the callback missed {gap} consecutive 1 ms cycles "
+            f"in each of {c.retries + 1} attempts (plant.franka.max_missed_run "
+            f"{c.max_missed_run}): the client was not scheduled in time. On a real arm use "
+            "a PREEMPT_RT kernel (realtime: enforce) and a quiet control PC; on a busy "
+            f"machine raise plant.franka.retries. Raw states in {ROBOT_DIR}/")
+
+    def _attempt(self, command: Command) -> "Recording":
         self._connect()
         if self.cfg.recover:
             self.robot.automatic_error_recovery()
@@ -273,7 +304,7 @@ class FrankaArm:
                 gc.enable()
         rec.timing = {"home_wall_s": home_wall, "home_robot_s": self._home_robot,
                       "trial_wall_s": time.perf_counter() - wall - home_wall}
-        return self._measured(command, rec)
+        return rec
 
     def _home(self, ctl: Any, q0: np.ndarray, Kp: np.ndarray, Kv: np.ndarray) -> None:
         """Move to q0 and wait there at rest; RobotFailed if it ends outside the tolerance
@@ -364,15 +395,23 @@ class FrankaArm:
                 return rec
             state, _ = ctl.readOnce()
 
-    def _measured(self, command: Command, rec: Recording) -> MeasuredLog:
-        """Store the raw states; the trial on the grid (first state per sample) as a log."""
+    def _store(self, command: Command, rec: Recording, suffix: str = ""
+               ) -> tuple[dict[str, np.ndarray], int, int]:
+        """Write robot/trial_<i><suffix>_states.npz; (raw arrays, missed, extra)."""
         raw = rec.arrays()
         N = len(command.command)
         missed, extra = cycles(raw["index"], N)
-        tick_us = raw["tick"] * 1e6
         (self.out_dir / ROBOT_DIR).mkdir(parents=True, exist_ok=True)
-        path = self.out_dir / ROBOT_DIR / f"trial_{command.iteration:04d}_states.npz"
-        np.savez(path, **raw, joint_names=np.array(self.names), missed=missed, extra=extra)
+        path = self.out_dir / ROBOT_DIR / f"trial_{command.iteration:04d}{suffix}_states.npz"
+        np.savez(path, **raw, joint_names=np.array(self.names), missed=missed, extra=extra,
+                 longest_gap=longest_gap(raw["index"], N))
+        return raw, missed, extra
+
+    def _measured(self, command: Command, rec: Recording) -> MeasuredLog:
+        """Store the raw states; the trial on the grid (first state per sample) as a log."""
+        raw, missed, extra = self._store(command, rec)
+        N = len(command.command)
+        tick_us = raw["tick"] * 1e6
         log.info("trial %d on the arm: %d states for %d samples, %d missed and %d extra "
                  "cycles; callback median %.0f us, p99 %.0f us", command.iteration,
                  len(raw["index"]), N + 1, missed, extra, np.median(tick_us),
