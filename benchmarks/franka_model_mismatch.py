@@ -20,11 +20,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import franky_sim
 import mujoco
 import numpy as np
 import pinocchio as pin
-
-import franky_sim
 from franky_sim.base_simulator import RobotParameters
 
 from ilc_pin.config.sections import RobotCfg

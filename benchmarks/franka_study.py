@@ -5,7 +5,9 @@ Prints per run: J of every trial, the trials to J < 1e-6 rad^2 (goal for norm-op
 within 5), the fraction of the 1 kHz samples recorded (goal: 100 %), the wall time per
 trial (the move to q0, the trial itself, and the whole iteration with the learning update),
 and the per-tick time of the Python callback from the state read to the command handed to
-libfranka over every tick of every trial (median, p99, p99.9; goal p99.9 <= 200 us).
+libfranka over every tick of every trial (median, p99, p99.9; goal p99.9 <= 200 us). A trial that missed more than
+plant.franka.max_missed_run consecutive cycles is played again (counted, and its samples
+and ticks included in the figures).
 
 The simulator and this script must share a loopback-only network namespace:
 
@@ -49,13 +51,16 @@ def study(config: Path, law: str, out: Path, max_iterations: int) -> dict:
                                                     f"stop.max_iterations={max_iterations}"],
                             on_trial=lambda p: stamps.append(time.perf_counter()))
     J = [np.nan if j is None else j for j in summary["J"]]
-    raws = [np.load(p) for p in sorted((out / "robot").glob("trial_*_states.npz"))]
-    N = int(round(2.0 / 1e-3))
-    recorded = [1.0 - float(z["missed"]) / (N + 1) for z in raws]
-    ticks = np.concatenate([z["tick"] for z in raws]) * 1e6
+    robot = out / "robot"
+    raws = [np.load(p) for p in sorted(robot.glob("trial_????_states.npz"))]
+    again = [np.load(p) for p in sorted(robot.glob("trial_????_attempt*_states.npz"))]
+    N = round(2.0 / 1e-3)
+    recorded = [1.0 - float(z["missed"]) / (N + 1) for z in raws + again]
+    ticks = np.concatenate([z["tick"] for z in raws + again]) * 1e6
     below = [i for i, j in enumerate(J) if j < TOL]
     return {"J": J, "to_tol": below[0] if below else None, "stop": summary["stop_reason"],
-            "recorded": recorded, "extra": [int(z["extra"]) for z in raws],
+            "recorded": recorded, "extra": [int(z["extra"]) for z in raws + again],
+            "again": len(again), "gaps": [int(z["longest_gap"]) for z in again],
             "iteration_s": np.diff([start, *stamps]),
             "home_s": [float(z["home_wall_s"]) for z in raws],
             "trial_s": [float(z["trial_wall_s"]) for z in raws],
@@ -75,9 +80,10 @@ def main() -> None:
                 print(f"\n{name}, {law}: stop {r['stop']}; trials to J < {TOL:g}: "
                       f"{r['to_tol'] if r['to_tol'] is not None else 'not reached'}")
                 print("  J: " + " ".join(f"{j:.3g}" for j in r["J"]))
-                print(f"  samples recorded: min {min(r['recorded']) * 100:.2f} %, mean "
-                      f"{np.mean(r['recorded']) * 100:.3f} % (extra states: "
-                      f"{sum(r['extra'])})")
+                print(f"  samples recorded (every attempt): min {min(r['recorded']) * 100:.2f} "
+                      f"%, mean {np.mean(r['recorded']) * 100:.3f} % (extra states: "
+                      f"{sum(r['extra'])}); trials played again: {r['again']} (longest "
+                      f"gaps {r['gaps']} ms)")
                 print(f"  wall time per trial [s]: move to q0 median "
                       f"{np.median(r['home_s']):.2f}, 2 s trial median "
                       f"{np.median(r['trial_s']):.2f}, whole iteration median "

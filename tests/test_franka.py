@@ -10,13 +10,13 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 import pytest
 import yaml
-
 from fci_sim import Namespace, Simulator  # tests/fci_sim.py
 
 pytest.importorskip("pylibfranka")
@@ -55,8 +55,8 @@ def ilc_pin(ns: Namespace, *args: str) -> list[str]:
 
 def run(ns: Namespace, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
     env = os.environ | {"PYTHONPATH": str(ROOT)}
-    return subprocess.run(ilc_pin(ns, *args), capture_output=True, text=True, timeout=timeout,
-                          env=env, cwd=ROOT)
+    return subprocess.run(ilc_pin(ns, *args), check=False, capture_output=True, text=True,
+                          timeout=timeout, env=env, cwd=ROOT)
 
 
 def summary(out: Path) -> dict[str, Any]:
@@ -104,7 +104,7 @@ def test_a_simulator_killed_mid_trial_stops_the_run_as_robot_failed_and_resume_c
             time.sleep(0.05)
         time.sleep(1.0)  # homing and into the trial
         sim.kill()
-        stdout, stderr = proc.communicate(timeout=60)
+        _, stderr = proc.communicate(timeout=60)
         assert proc.returncode == 1, stderr
     finally:
         if proc is not None and proc.poll() is None:
@@ -163,7 +163,7 @@ def test_a_trial_the_client_was_too_late_for_is_played_again(ns: Namespace, sim:
             time.sleep(0.05)
             os.kill(proc.pid, signal.SIGCONT)
             time.sleep(0.3)
-        stdout, stderr = proc.communicate(timeout=120)
+        _, stderr = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGCONT)
@@ -239,7 +239,8 @@ def test_a_franka_config_without_the_client_library_names_the_extra(tmp_path: Pa
     (blocker / "pylibfranka.py").write_text("raise ImportError('No module named pylibfranka')\n")
     env = os.environ | {"PYTHONPATH": f"{blocker}{os.pathsep}{ROOT}"}
     r = subprocess.run([sys.executable, "-m", "ilc_pin", "run", str(TORQUE), "--out",
-                        str(tmp_path / "run")], capture_output=True, text=True, env=env)
+                        str(tmp_path / "run")], check=False, capture_output=True, text=True,
+                       env=env)
     assert r.returncode == 2
     assert "ilc_pin[franka]" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
@@ -263,7 +264,7 @@ def test_a_config_the_arm_cannot_play_is_refused_before_connecting(
     path = tmp_path / "c.yaml"
     path.write_text(yaml.safe_dump(data))
     r = subprocess.run([sys.executable, "-m", "ilc_pin", "run", str(path), "--out",
-                        str(tmp_path / "run")], capture_output=True, text=True,
+                        str(tmp_path / "run")], check=False, capture_output=True, text=True,
                        env=os.environ | {"PYTHONPATH": str(ROOT)})
     assert r.returncode == 2 and says in r.stderr, r.stderr
 

@@ -217,7 +217,7 @@ class FrankaArm:
         self.robot: Any = None
         self.model: Any = None
 
-    def __enter__(self) -> "FrankaArm":
+    def __enter__(self) -> FrankaArm:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -284,7 +284,7 @@ class FrankaArm:
             "a PREEMPT_RT kernel (realtime: enforce) and a quiet control PC; on a busy "
             f"machine raise plant.franka.retries. Raw states in {ROBOT_DIR}/")
 
-    def _attempt(self, command: Command) -> "Recording":
+    def _attempt(self, command: Command) -> Recording:
         self._connect()
         if self.cfg.recover:
             self.robot.automatic_error_recovery()
