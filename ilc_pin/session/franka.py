@@ -18,7 +18,9 @@ format, lock); this module is the player that plays one command on the arm:
    model's Coriolis torque (joint_impedance); per tick only look-ups in precomputed arrays.
    Every robot state is recorded (q, dq, tau_J, the robot time, the torque sent and the
    callback's own time); a missed 1 ms cycle (a robot time step of more than 1 ms) and an
-   extra one (a repeated time stamp) are counted;
+   extra one (a repeated time stamp) are counted; a trial that misses more than
+   `max_missed_run` in a row is kept aside (robot/trial_<i>_attempt<k>_states.npz) and
+   played again, at most `retries` times;
 3. after it: the raw states go to robot/trial_<i>_states.npz, and the trial on the
    learning grid (sample k = robot time k dT after the trial's first state) to the session
    as a measured log (t, q, v = dq, u = the torque sent, command_t0 = 0).
