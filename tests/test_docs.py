@@ -13,8 +13,6 @@ import pytest
 from conftest import ROOT
 from docs_pages import all_pages, docs_dir, nav_pages
 
-pytest.importorskip("mkdocs", reason="the docs extra is not installed: pip install -e '.[docs]'")
-
 
 def test_every_page_of_the_guide_is_in_the_navigation() -> None:
     missing = sorted(set(all_pages(ROOT)) - set(nav_pages(ROOT)))
@@ -30,18 +28,39 @@ def test_the_api_reference_lists_every_public_name() -> None:
     import ilc_pin
 
     page = (docs_dir(ROOT) / "api" / "index.md").read_text()
-    listed = {line.strip()[2:] for line in page.splitlines()
-              if line.startswith("        - ")}
+    listed = {line.strip()[2:] for line in page.splitlines() if line.startswith("        - ")}
     assert listed == set(ilc_pin.__all__) - {"__version__"}
+
+
+def test_the_api_reference_has_a_page_for_every_subpackage() -> None:
+    pages = (docs_dir(ROOT) / "api").glob("*.md")
+    documented = {line.split("::: ")[1].strip() for p in pages
+                  for line in p.read_text().splitlines() if line.startswith("::: ")}
+    wanted = {f"ilc_pin.{name}" for name in ("config", "model", "sim", "io", "learning",
+                                             "store", "session", "sweep")}
+    assert wanted <= documented, wanted - documented
+
+
+def test_every_link_of_the_readme_points_at_a_file_of_the_repository() -> None:
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    targets = [t.split("#")[0] for t in re.findall(r"\]\(([^)\s]+)\)", text)
+               if not t.startswith(("http://", "https://", "#"))]
+    assert targets, "the README links into the guide"
+    assert [t for t in targets if not (ROOT / t).exists()] == []
 
 
 @pytest.mark.slow
 def test_the_guide_builds_strictly_without_a_warning(tmp_path: Path) -> None:
+    pytest.importorskip("mkdocs", reason="the docs extra is not installed: "
+                                         "pip install -e '.[docs]'")
     site = tmp_path / "site"
     env = dict(os.environ, PYTHONPATH=str(ROOT), NO_MKDOCS_2_WARNING="1")
     done = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict",
                            "--config-file", str(ROOT / "mkdocs.yml"), "--site-dir", str(site)],
-                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
+                          check=False)
     log = done.stdout + done.stderr
     warnings = [line for line in log.splitlines() if line.startswith(("WARNING", "ERROR"))]
     assert done.returncode == 0 and warnings == [], log[-5000:]
