@@ -63,6 +63,7 @@ nav:
       - Results on disk: guide/results.md
       - Figures and the viewer: guide/viewer.md
       - Real robots: guide/real-robots.md
+      - A Franka arm through libfranka: guide/franka.md
       - Measured trial formats: measured-data.md
       - Measured logs and session folders: guide/measured-logs.md
       - MuJoCo: guide/mujoco.md
