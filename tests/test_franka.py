@@ -79,8 +79,11 @@ def test_norm_optimal_ilc_on_the_simulated_fr3_lowers_J_fifty_fold_in_two_update
     J = s["J"]
     assert len(J) == 3 and J[2] < J[0] / 50, J
     raw = np.load(out / "robot" / "trial_0002_states.npz")
-    # every robot state recorded, the grid read from robot time (1 ms per state)
-    assert len(raw["time"]) >= 1001 and int(raw["missed"]) <= 2
+    # every robot state the client was handed is recorded, the grid read from robot time
+    # (1 ms per state); a busy machine makes the client late for a few states (0.05 % in
+    # benchmarks/franka_study.py), never for more than max_missed_run in a row
+    assert len(raw["time"]) >= 1001 - int(raw["missed"]) and int(raw["missed"]) <= 10
+    assert int(raw["longest_gap"]) <= 5
     assert np.allclose(np.diff(raw["time"])[np.diff(raw["index"]) == 1], 1e-3, atol=1e-6)
     # tau_J includes the gravity the robot adds (at rest, joint 4 holds the forearm up)
     assert np.max(np.abs(raw["tau_J"][0] - raw["tau"][0])) > 2.0
