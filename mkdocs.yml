@@ -64,10 +64,12 @@ nav:
       - Results on disk: guide/results.md
       - Figures and the viewer: guide/viewer.md
       - Real robots: guide/real-robots.md
+      - A Franka arm through libfranka: guide/franka.md
       - Measured trial formats: measured-data.md
       - Measured logs and session folders: guide/measured-logs.md
       - MuJoCo: guide/mujoco.md
       - Sweeps: guide/sweeping.md
+      - Sweep files, limits and exit codes: guide/sweeps.md
       - The paper's examples: guide/paper.md
       - How ilc_pin reads the paper: paper-reading.md
       - Performance: guide/performance.md
