@@ -60,10 +60,12 @@ nav:
       - Configuration reference: guide/configuration.md
       - Robots and your own arm: guide/robots.md
       - Norm-optimal ILC and the check: guide/learning.md
+      - Constrained ILC: guide/learning-laws.md
       - Results on disk: guide/results.md
       - Figures and the viewer: guide/viewer.md
       - The replay page: guide/viewing.md
       - Real robots: guide/real-robots.md
+      - A Franka arm through libfranka: guide/franka.md
       - Measured trial formats: measured-data.md
       - Measured logs and session folders: guide/measured-logs.md
       - MuJoCo: guide/mujoco.md

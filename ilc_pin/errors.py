@@ -35,6 +35,11 @@ class MeasuredDataError(IlcError):
     """A measured trial (CSV, NPZ, ROS bag) cannot be read or does not fit the trial."""
 
 
+class SolverError(IlcError):
+    """The constrained update's QP solver did not solve; the learning loop stops cleanly
+    (outcome `solver_failed`, with the solver's status), keeping every finished trial."""
+
+
 #: The most characters of a user's value that a message echoes (`cut`).
 ECHO_LIMIT = 80
 

@@ -214,23 +214,70 @@ class PlantCfg(Strict):
     (default: channel.servo, i.e. the learner knows it exactly); its type must match
     channel.servo's."""
 
-    type: Literal["torque", "kinematic", "mujoco", "external"] = "torque"
+    type: Literal["torque", "kinematic", "mujoco", "external", "franka"] = "torque"
     robot: RobotCfg | None = None
     damping: Gain = 0.0
     substeps: Union[Literal["auto"], PositiveInt] = "auto"
     servo: ServoCfg | None = None
     mujoco: "MujocoCfg | None" = None
     external: "ExternalCfg | None" = None
+    franka: "FrankaCfg | None" = None
 
     @section_validator(mode="after")
     def _sections(self) -> "PlantCfg":
-        for name in ("mujoco", "external"):
+        for name in ("mujoco", "external", "franka"):
             if getattr(self, name) is not None and self.type != name:
                 raise ValueError(f"section '{name}' belongs to plant type '{name}', not "
                                  f"'{self.type}'")
         if self.type == "external" and self.external is None:
             raise ValueError("plant type 'external' needs section 'external' with 'object' "
                              "(module:attribute) or 'program' (a command line)")
+        if self.type == "franka" and self.franka is None:
+            raise ValueError("plant type 'franka' needs section 'franka' with at least "
+                             "'host' (the arm's FCI address, e.g. 172.16.0.2)")
+        return self
+
+
+class FrankaCfg(Strict):
+    """A Franka arm (FR3 or Panda) driven through libfranka plays every trial of `ilc-pin
+    run` (`session/franka.py`, optional extra ilc_pin[franka]). host: the FCI address (port
+    1337); realtime: `enforce` (libfranka refuses a kernel without realtime scheduling, as
+    a real arm needs) or `ignore` (a simulator); interface: `torque` (the config's joint PD
+    runs in the 1 kHz callback) or `joint_impedance` (reference q, dq tracked with
+    `stiffness` [N m/rad] and `damping` [N m s/rad], which must be the config's feedback
+    gains, plus the learned torque; the robot model's Coriolis torque is added);
+    speed_factor: fraction (0, 1] of the arm's joint velocity and acceleration limits for
+    the move to q0; start_tolerance [rad]: the largest |q - q0| at the end of that move for
+    a trial to start; settle_time [s]: the longest wait at q0 for the arm to come to rest;
+    recover: run libfranka's automatic error recovery before every trial; max_missed_run:
+    the most consecutive 1 ms cycles a trial may miss (the client late for the robot's
+    state; more is played again, at most `retries` times); connect_timeout
+    [s]: how long to wait for the FCI server to answer (at most 5 s; with the handshake
+    probe a missing or silent server is reported within 10 s)."""
+
+    host: str
+    client: Literal["pylibfranka"] = "pylibfranka"
+    realtime: Literal["enforce", "ignore"] = "enforce"
+    interface: Literal["torque", "joint_impedance"] = "torque"
+    stiffness: list[PositiveFloat] | None = None
+    damping: list[NonNegativeFloat] | None = None
+    speed_factor: Annotated[float, Field(gt=0.0, le=1.0)] = 0.2
+    start_tolerance: PositiveFloat = 1e-3
+    settle_time: PositiveFloat = 3.0
+    recover: bool = True
+    max_missed_run: Annotated[int, Field(ge=0, le=10)] = 5
+    retries: Annotated[int, Field(ge=0)] = 2
+    connect_timeout: Annotated[float, Field(gt=0.0, le=5.0)] = 3.0
+
+    @section_validator(mode="after")
+    def _gains(self) -> "FrankaCfg":
+        has = (self.stiffness is not None, self.damping is not None)
+        if self.interface == "joint_impedance" and not all(has):
+            raise ValueError("interface 'joint_impedance' needs 'stiffness' and 'damping' "
+                             "(7 values each, the impedance the arm tracks q_ref with)")
+        if self.interface == "torque" and any(has):
+            raise ValueError("'stiffness' and 'damping' belong to interface "
+                             "'joint_impedance'; the torque interface's gains are 'feedback'")
         return self
 
 
@@ -462,6 +509,22 @@ class RedundancyCfg(Strict):
         return self
 
 
+class ConstraintsCfg(Strict):
+    """Bounds on the next trial for constrained norm-optimal ILC (learning/constrained.py),
+    as the update's linear model predicts it. effort: |applied input| [N m], `urdf` (the
+    URDF effort limits times effort_factor, default) or a number or one per joint, or null
+    (no bound); rate: |rate of the applied input| [N m/s] (number or per joint; a Franka's
+    FCI rejects above 1000); position_margin [rad]: bound the joint positions to the URDF
+    limits shrunk by it (null: no bound); velocity_factor: bound |joint velocity| to the
+    URDF velocity limits times it (null: no bound)."""
+
+    effort: Union[Literal["urdf"], NonNegativePerJoint, None] = "urdf"
+    effort_factor: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
+    rate: NonNegativePerJoint | None = None
+    position_margin: NonNegativeFloat | None = None
+    velocity_factor: Annotated[float, Field(gt=0.0, le=1.0)] | None = None
+
+
 class NormOptimalCfg(Strict):
     """Norm-optimal ILC (learning/norm_optimal.py): minimise ||e_{i+1}||_Q^2 +
     ||u_{i+1} - u_i||_R^2 + ||u_{i+1}||_S^2 on the closed-loop linearization.
@@ -472,7 +535,8 @@ class NormOptimalCfg(Strict):
     (default: once, before trial 0, along the learner's model's predicted trial, so each
     update is only the affine Riccati sweep) or last_trial (exact, re-linearized along
     every trial); model_updates (prediction only, default 2): exact updates learned on the
-    learner's own model before that trial is predicted (0: the first trial itself)."""
+    learner's own model before that trial is predicted (0: the first trial itself);
+    constraints: bounds on the next trial (constrained ILC, a QP per update)."""
 
     law: Literal["norm_optimal"]
     Q: Union[Literal["auto"], Gain] = "auto"
@@ -481,9 +545,23 @@ class NormOptimalCfg(Strict):
     solver: Literal["riccati", "lifted"] = "riccati"
     linearize: Literal["last_trial", "prediction"] = "prediction"
     model_updates: Annotated[int, Field(ge=0, le=20)] | None = None
+    constraints: ConstraintsCfg | None = None
 
 
-UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg], Field(discriminator="law")]
+class GradientCfg(Strict):
+    """Gradient ILC with the model's adjoint (learning/gradient.py): du = step /
+    ||G||_Q^2 G^T Q e on the closed-loop linearization. Q: (2m x 2m) >= 0 (default auto, as
+    norm_optimal's); step: in (0, 2), 1 by default (the largest monotone step on the model
+    is 2); linearize: prediction (once, along the learner's predicted first trial, default)
+    or last_trial."""
+
+    law: Literal["gradient"]
+    Q: Union[Literal["auto"], Gain] = "auto"
+    step: Annotated[float, Field(gt=0.0, lt=2.0)] = 1.0
+    linearize: Literal["last_trial", "prediction"] = "prediction"
+
+
+UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg, GradientCfg], Field(discriminator="law")]
 
 
 class QFilterCfg(Strict):
