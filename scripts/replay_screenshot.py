@@ -18,9 +18,9 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from ilc_pin.learn import run_config  # noqa: E402
-from ilc_pin.viewer import export_html, page_data  # noqa: E402
-from ilc_pin.viewer.browser import screenshot_page  # noqa: E402
+from ilc_pin.learn import run_config
+from ilc_pin.viewer import export_html, page_data
+from ilc_pin.viewer.browser import screenshot_page
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-
 from conftest import edit_config
+
 from ilc_pin.errors import ResultsError, RobotError
 from ilc_pin.store.results import list_trials, read_trial, trial_path, write_json, write_trial
 from ilc_pin.viewer import load_replay, parse_iterations

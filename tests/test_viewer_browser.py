@@ -13,21 +13,22 @@ import json
 import os
 import shutil
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 from urllib.parse import urlparse
 
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from conftest import ViewProcess
+
 from ilc_pin import viewer
 from ilc_pin.store.results import list_trials, read_trial, trial_path, write_json
 from ilc_pin.viewer import browser
-from ilc_pin.viewer.scene import fk_path, joint_reference, run_robot
 from ilc_pin.viewer.runs import load_finished_run
+from ilc_pin.viewer.scene import fk_path, joint_reference, run_robot
 
 pytestmark = pytest.mark.browser
 
@@ -198,7 +199,7 @@ def test_the_speed_choice_changes_how_fast_time_runs(shown: Shown) -> None:
 def test_next_and_the_iteration_boxes_change_the_shown_iteration(shown: Shown) -> None:
     page = shown.page
     n = _state(page)["trials"]
-    page.evaluate("() => ilcViewer.choose([0, %d])" % (n - 1))
+    page.evaluate(f"() => ilcViewer.choose([0, {n - 1}])")
     browser.seek(page, 0.1, 0)
     page.click("#next")
     assert _state(page)["iteration"] == n - 1

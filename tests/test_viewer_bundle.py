@@ -12,13 +12,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import edit_config
+
 from ilc_pin.config.sections import RobotCfg
 from ilc_pin.model.build import build_robot
 from ilc_pin.store.results import list_trials, read_trial, trial_path, write_json, write_trial
-from ilc_pin.viewer.bundle import (MAX_SAMPLES, MIN_SAMPLES, TRIAL_BUDGET, FolderFeed,
-                                   sample_index, stride_for)
+from ilc_pin.viewer.bundle import (
+    MAX_SAMPLES,
+    MIN_SAMPLES,
+    TRIAL_BUDGET,
+    FolderFeed,
+    sample_index,
+    stride_for,
+)
 from ilc_pin.viewer.page import page
 from ilc_pin.viewer.scene import end_effector_frame
 

@@ -9,8 +9,8 @@ import urllib.request
 from pathlib import Path
 
 import pytest
-
 from conftest import ViewProcess
+
 from ilc_pin.cli import main
 
 
@@ -96,8 +96,8 @@ def test_export_html_writes_a_page_and_says_what_it_shows(planar, tmp_path, caps
 
 
 @pytest.mark.parametrize("args, message", [
-    (["RUN", "--iterations", "0,9"], "iteration 9 is out of range; this run has 4 finished "
-                                     "trials: valid iterations are 0 to 3"),
+    (["RUN", "--iterations", "0,9"], ("iteration 9 is out of range; this run has 4 finished "
+                                      "trials: valid iterations are 0 to 3")),
     (["MISSING"], "does not exist"),
     (["RUN", "--frame", "tip"], "frame 'tip' not in robot 'planar_2link'"),
     (["RUN", "--speed", "0"], "--speed must be between 0.01 and 100"),

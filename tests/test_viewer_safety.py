@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from conftest import edit_config
+
 from ilc_pin.cli import main
 from ilc_pin.viewer.bundle import FolderFeed
 from ilc_pin.viewer.live import LiveServer, ViewerError

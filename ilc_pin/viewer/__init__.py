@@ -15,8 +15,9 @@ meshcat (its browser script) and Playwright are used only when a page is built o
 from __future__ import annotations
 
 import html
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any
 
 from ilc_pin.viewer.runs import load_finished_run, parse_iterations
 from ilc_pin.viewer.scene import Replay, Segment, load_replay
@@ -32,7 +33,7 @@ __all__ = ["LiveReplay", "Replay", "Segment", "export_html", "load_finished_run"
 
 
 def feed(directory: str | Path, iterations: Iterations = None, *, frame: str | None = None,
-         speed: float = 1.0) -> "FolderFeed":
+         speed: float = 1.0) -> FolderFeed:
     """The folder as the page sees it, with the iterations shown first and the speed."""
     from ilc_pin.viewer.bundle import FolderFeed
 
@@ -59,7 +60,7 @@ def export_html(directory: str | Path, out: str | Path, iterations: Iterations =
 
 
 def show(directory: str | Path, iterations: Iterations = None, *, port: int = 7000,
-         **options: Any) -> "LiveReplay":
+         **options: Any) -> LiveReplay:
     """Serve the live page on 127.0.0.1 (port, or the next free one; 0: any free port)."""
     from ilc_pin.viewer.live import LiveServer
 
@@ -69,7 +70,7 @@ def show(directory: str | Path, iterations: Iterations = None, *, port: int = 70
 class LiveReplay:
     """A page being served: `url`, `feed`, `close()` (or use `with`)."""
 
-    def __init__(self, server: "LiveServer") -> None:
+    def __init__(self, server: LiveServer) -> None:
         self.server = server
         self.feed = server.feed
 
@@ -80,7 +81,7 @@ class LiveReplay:
     def close(self) -> None:
         self.server.stop()
 
-    def __enter__(self) -> "LiveReplay":
+    def __enter__(self) -> LiveReplay:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import base64
 import logging
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -163,13 +164,13 @@ def _cache_key(geom: pin.GeometryModel, budget: int) -> str:
                        _key(obj))).encode())
         if obj.meshPath and not _primitive(obj.geometry):
             try:
-                h.update(open(obj.meshPath, "rb").read())
+                h.update(Path(obj.meshPath).read_bytes())
             except OSError:
                 h.update(b"unreadable")
     return h.hexdigest()[:32]
 
 
-def _cache_file(key: str) -> "Any":
+def _cache_file(key: str) -> Any:
     from ilc_pin.cache import cache_root
 
     return cache_root() / "viewer" / f"arm_{key}.json"
@@ -252,7 +253,7 @@ def _load(obj: pin.GeometryObject) -> list[Mesh]:
         return [Mesh(np.asarray(tm.vertices), np.asarray(tm.faces), rgba)]  # type: ignore[arg-type]
     try:
         loaded = trimesh.load(str(obj.meshPath))
-    except Exception as exc:  # an unreadable file: draw the arm without it
+    except Exception as exc:  # noqa: BLE001 (any reader error: draw the arm without it)
         log.warning("cannot read mesh %s (%s); the page draws the arm without it",
                     obj.meshPath, exc)
         return []
@@ -277,7 +278,7 @@ def _color(piece: Any, default: tuple[float, ...]) -> tuple[float, ...]:
     except AttributeError:
         try:
             c = np.asarray(piece.visual.face_colors, float).mean(axis=0) / 255.0
-        except Exception:  # no visual information at all
+        except Exception:  # noqa: BLE001 (no visual information at all)
             return tuple(default)
     return tuple(round(float(x), 3) for x in c[:4])
 

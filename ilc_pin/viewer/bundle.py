@@ -26,8 +26,13 @@ from ilc_pin.store.results import list_trials, load_run, read_summary, read_tria
 from ilc_pin.trial import Trial
 from ilc_pin.viewer.arm import b64, kinematics, outline, parts
 from ilc_pin.viewer.geometry import camera_direction, frame_points
-from ilc_pin.viewer.scene import (end_effector_frame, fk_path, joint_reference, run_robot,
-                                  task_reference_path)
+from ilc_pin.viewer.scene import (
+    end_effector_frame,
+    fk_path,
+    joint_reference,
+    run_robot,
+    task_reference_path,
+)
 
 log = logging.getLogger(__name__)
 
@@ -175,7 +180,7 @@ class FolderFeed:
             sat = u_limit(cfg, self.robot)
             if sat is not None:
                 label, values = "saturation limit", sat
-        except Exception as exc:  # a config of another version: show the URDF's limits
+        except Exception as exc:  # noqa: BLE001 (a config of another version: the URDF's limits)
             log.info("cannot read the saturation of %s (%s)", self.directory, exc)
         vals = [float(v) if np.isfinite(v) and v > 0 else None for v in np.asarray(values)]
         return {"label": label, "u_max": vals}

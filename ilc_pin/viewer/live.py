@@ -71,11 +71,11 @@ class _Server(ThreadingHTTPServer):
         """A browser tab closed mid-answer is not an error worth a traceback."""
         import sys
 
-        exc = sys.exc_info()[1]
-        if isinstance(exc, ConnectionError):
-            log.debug("client %s went away: %s", client_address, exc)
+        info = sys.exc_info()
+        if isinstance(info[1], ConnectionError):
+            log.debug("client %s went away: %s", client_address, info[1])
         else:
-            log.warning("error answering %s", client_address, exc_info=True)
+            log.warning("error answering %s", client_address, exc_info=info)
 
 
 class LiveServer:
@@ -111,7 +111,7 @@ class LiveServer:
         raise ViewerError(f"ports {port} to {port + PORT_TRIES - 1} are all busy ({last}); "
                           "give another --port, or --port 0 for any free port")
 
-    def start(self) -> "LiveServer":
+    def start(self) -> LiveServer:
         self.thread = threading.Thread(target=self.httpd.serve_forever, name="ilc-pin-view",
                                        daemon=True, kwargs={"poll_interval": 0.1})
         self.thread.start()
@@ -128,7 +128,7 @@ class LiveServer:
             self.thread = None
         self.httpd.server_close()
 
-    def __enter__(self) -> "LiveServer":
+    def __enter__(self) -> LiveServer:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
@@ -155,7 +155,7 @@ class LiveServer:
 
 def _handler(server: LiveServer) -> type[BaseHTTPRequestHandler]:
     class Handler(BaseHTTPRequestHandler):
-        def do_GET(self) -> None:  # noqa: N802 (http.server's name)
+        def do_GET(self) -> None:
             if not (loopback_host(self.headers.get("Host"))
                     and loopback_origin(self.headers.get("Origin"))):
                 self._send(403, b"only loopback host names are served", "text/plain")
@@ -184,7 +184,7 @@ def _handler(server: LiveServer) -> type[BaseHTTPRequestHandler]:
             self.end_headers()
             self.wfile.write(body)
 
-        def log_message(self, format: str, *args: Any) -> None:  # noqa: A002
+        def log_message(self, format: str, *args: Any) -> None:
             log.debug("%s " + format, self.address_string(), *args)
 
     return Handler

@@ -8,8 +8,8 @@ so a run interrupted at any moment can still be watched.
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 

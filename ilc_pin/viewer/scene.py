@@ -9,16 +9,16 @@ configurations the translucent "ghost" arm follows). `timeline` maps animation t
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
 from ilc_pin.errors import ResultsError, RobotError
-from ilc_pin.store.results import Run
 from ilc_pin.model.registry import entry
 from ilc_pin.model.robot import Robot
+from ilc_pin.store.results import Run
 from ilc_pin.trial import Trial
 from ilc_pin.viewer.runs import load_finished_run, parse_iterations
 
