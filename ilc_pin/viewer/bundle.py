@@ -151,7 +151,7 @@ class FolderFeed:
         paths = np.vstack([ref_path] + [fk_path(self.robot, t.q[::max(1, len(t.q) // 50)], self.frame)
                                          for t in self._trials if np.isfinite(t.q).all()])
         points = np.vstack([paths] + [outline(self.robot, corners, q) for q in poses])
-        view = frame_points(points, camera_direction(paths, self.planar()), aspect=1.1,
+        view = frame_points(points, camera_direction(paths, self.planar()), aspect=1.0,
                             margin=1.12)
         return {"target": view.target.tolist(), "position": (view.target + view.offset).tolist()}
 

@@ -57,13 +57,26 @@
     return /swiftshader|llvmpipe|software/i.test(ext ? gl.getParameter(ext.UNMASKED_RENDERER_WEBGL) : "");
   }
   var renderer = new THREE.WebGLRenderer({ antialias: false, alpha: true });
-  if (!softwareGL(renderer)) {
+  var SOFTWARE = softwareGL(renderer);
+  if (!SOFTWARE) {
     renderer.dispose();
     renderer = new THREE.WebGLRenderer({ antialias: true, alpha: true });
+  }
+  // While playing, a software renderer draws at 0.6 of the resolution (a frame costs a
+  // third); paused, at full resolution.
+  function resolution() {
+    var r = SOFTWARE && S.playing ? 0.6 : (window.devicePixelRatio || 1);
+    if (renderer.getPixelRatio() !== r) { viewer.renderer.setPixelRatio(r); viewer.set_3d_pane_size(); }
   }
   el("scene").appendChild(renderer.domElement);
   var viewer = new MeshCat.Viewer(el("scene"), true, renderer);
   window.viewer = viewer;
+  // meshcat sizes its canvas to the window's height; the scene pane is shorter (header, controls)
+  var paneSize = viewer.set_3d_pane_size;
+  viewer.set_3d_pane_size = function (w, h) {
+    return paneSize.call(viewer, w === undefined ? el("scene").clientWidth : w,
+                         h === undefined ? el("scene").clientHeight : h);
+  };
   if (viewer.gui) viewer.gui.domElement.style.display = "none";
   viewer.set_property(["Background"], "top_color", [0.97, 0.97, 0.98]);
   viewer.set_property(["Background"], "bottom_color", [0.78, 0.81, 0.86]);
@@ -387,6 +400,7 @@
   // ---- one frame -------------------------------------------------------------------
   function render() {
     var t = current(), k = sampleAt(S.t);
+    resolution();
     pose(robot, t.q, k * NQ);
     if (ghost) pose(ghost, ref.q, k * NQ);
     var kk = Math.min(k, Math.max(t.finite - 1, 0));
