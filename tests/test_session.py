@@ -207,3 +207,30 @@ def test_a_task_space_config_cannot_start_a_session(tmp_path):
     out = cli("step", ROOT / "configs" / "ur5_task_circle.yaml", "--session", tmp_path / "s")
     assert out.returncode == 2 and "joint-space output" in out.stderr
     assert not (tmp_path / "s" / "session.json").exists()
+
+
+def test_step_set_is_recorded_and_a_step_with_other_set_values_is_refused(tmp_path, capsys):
+    """`step --set` like `run --set`: the value used and recorded in config.yaml's
+    `overrides`; a later step without it or with another value is refused, unchanged."""
+    from ilc_pin.cli import main
+
+    cfg = config_file(tmp_path, "ur5_position_circle", time={"dt": 0.001, "T": 0.2})
+    session = tmp_path / "s"
+    sets = ["--set", "stop.tolerance=2.5e-7", "--set", "safety.max_delta=0.05"]
+    assert main(["step", str(cfg), "--session", str(session), *sets]) == 0
+    stored = yaml.safe_load((session / "config.yaml").read_text())
+    assert stored["overrides"] == ["stop.tolerance=2.5e-7", "safety.max_delta=0.05"]
+    assert stored["stop"]["tolerance"] == 2.5e-7 and stored["safety"]["max_delta"] == 0.05
+    before = snapshot(session)
+    capsys.readouterr()
+    assert main(["step", str(cfg), "--session", str(session), *sets]) == 0
+    assert "the command for trial 0 is pending" in capsys.readouterr().out
+    for other in ([], sets[:2], ["--set", "stop.tolerance=1e-6", *sets[2:]]):
+        assert main(["step", str(cfg), "--session", str(session), *other]) == 2
+        err = capsys.readouterr().err
+        assert "session of another config" in err and "it was started with --set " \
+            "stop.tolerance=2.5e-7 safety.max_delta=0.05" in err, err
+        assert "Traceback" not in err
+    assert main(["step", str(cfg), "--session", str(session), "--set", "stop.tolerence=1"]) == 2
+    assert "tolerence" in capsys.readouterr().err
+    assert snapshot(session) == before

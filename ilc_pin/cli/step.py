@@ -33,13 +33,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="write a clipped command instead of refusing one that breaks a limit")
     p.add_argument("--force-next", action="store_true",
                    help="write a next command even though the stop rule says stop")
+    p.add_argument("--set", action="append", default=[], metavar="PATH=VALUE",
+                   dest="overrides", help="override a config value, as `run --set` (VALUE "
+                   "is YAML; recorded in the session's config.yaml): every step of a session "
+                   "must give the same --set values")
     p.set_defaults(func=cmd_step)
 
 
 def cmd_step(args: argparse.Namespace) -> int:
     from ilc_pin.session.session import Session
 
-    session = Session(Path(args.config), Path(args.session))
+    session = Session(Path(args.config), Path(args.session), args.overrides)
     result = session.step(args.measured and Path(args.measured), seed=args.seed,
                           clip=args.clip, force_next=args.force_next, rate_hz=args.rate)
     for line in result.lines():

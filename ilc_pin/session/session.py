@@ -41,7 +41,7 @@ import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -134,6 +134,10 @@ class StepResult:
             out.append(f"the command for trial {self.iteration} is pending: "
                        f"{self.directory / 'command.npz'}; play it and record the trial")
         return out
+
+
+def _sets(overrides: Any) -> str:
+    return " ".join(overrides) if overrides else "(none)"
 
 
 def _fmt(x: float | None) -> str:
@@ -253,10 +257,18 @@ def recover(directory: Path) -> None:
 # ---- the session ----------------------------------------------------------------------
 
 class Session:
-    """A learning session in folder `directory` for one config (a path or a `Config`)."""
+    """A learning session in folder `directory` for one config (a path or a `Config`).
 
-    def __init__(self, config: str | Path | Config, directory: str | Path) -> None:
-        self.config = config if isinstance(config, Config) else load_config(config)
+    overrides: `PATH=VALUE` strings set in a config file's values (`ilc-pin step --set`,
+    as `run --set`), recorded in the session's config.yaml (`overrides`); every later step
+    must give the same ones (a step with others is refused, as a changed config is)."""
+
+    def __init__(self, config: str | Path | Config, directory: str | Path,
+                 overrides: Sequence[str] = ()) -> None:
+        if isinstance(config, Config) and overrides:
+            raise SessionError("overrides apply to a config file; set the values in the "
+                               "Config itself (or give its path)")
+        self.config = config if isinstance(config, Config) else load_config(config, overrides)
         self.dir = Path(directory)
         self.cache = LinearizationCache(self.dir)
         self.experiment: Experiment = build_experiment(self.config, self.cache)
@@ -289,10 +301,15 @@ class Session:
         if stored != self.resolved:
             diff = sorted(k for k in set(stored) | set(self.resolved)
                           if stored.get(k) != self.resolved.get(k))
+            sets = ""
+            if stored.get("overrides") != self.resolved.get("overrides"):
+                sets = (f" (it was started with --set {_sets(stored.get('overrides'))}, this "
+                        f"step gives --set {_sets(self.resolved.get('overrides'))}: give the "
+                        "same --set values at every step)")
             raise SessionError(
                 f"{self.dir} is a session of another config (config.yaml differs in "
-                f"{', '.join(diff)}); continue it with the config it was started with, or "
-                "start a new session in another folder")
+                f"{', '.join(diff)}){sets}; continue it with the config it was started "
+                "with, or start a new session in another folder")
         return state
 
     def _trials(self, state: dict[str, Any]) -> list[Trial]:
