@@ -386,10 +386,14 @@ def initial_u_ff(cfg: Config, N: int, nv: int) -> np.ndarray | None:
     return read_numeric_npy(Path(cfg.learning.initial_u_ff), (N, nv), "learning.initial_u_ff")
 
 
-def build_experiment(cfg: Config, cache: LinearizationCache | None = None) -> Experiment:
+def build_experiment(cfg: Config, cache: LinearizationCache | None = None,
+                     u_ff0: np.ndarray | None = None) -> Experiment:
     """Build every part of the experiment; raises ConfigError/RobotError on bad input.
     cache: where `linearize: prediction` updates read their frozen linearization (and
-    leave the ones they computed to be written; `linearization_cache.py`)."""
+    leave the ones they computed to be written; `linearization_cache.py`); u_ff0: the
+    first trial's feedforward (N, nv) when it is not `learning.initial_u_ff` (a session
+    seeded from a run): the loop starts from it and the frozen linearizations are
+    predicted from it."""
     robot = build_robot(cfg.robot)
     nv = robot.nv
     placed = place(cfg, robot)
@@ -436,7 +440,11 @@ def build_experiment(cfg: Config, cache: LinearizationCache | None = None) -> Ex
 
         runner = build_mujoco_runner(cfg, runner)  # type: ignore[assignment]
     s = cfg.stop
-    u_ff0 = initial_u_ff(cfg, cfg.time.N, nv)
+    if u_ff0 is None:
+        u_ff0 = initial_u_ff(cfg, cfg.time.N, nv)
+    elif np.shape(u_ff0) != (cfg.time.N, nv):
+        raise ConfigError(f"the first trial's feedforward has shape {np.shape(u_ff0)}, the "
+                          f"config needs ({cfg.time.N}, {nv})")
     freeze = _freezer(cfg, learner, runner, np.zeros((cfg.time.N, nv)) if u_ff0 is None
                       else u_ff0, cache)
     loop = LearningLoop(runner, build_phases(cfg, learner, q0, freeze),

@@ -234,3 +234,37 @@ def test_step_set_is_recorded_and_a_step_with_other_set_values_is_refused(tmp_pa
     assert main(["step", str(cfg), "--session", str(session), "--set", "stop.tolerence=1"]) == 2
     assert "tolerence" in capsys.readouterr().err
     assert snapshot(session) == before
+
+
+def test_a_seeded_session_predicts_its_frozen_model_from_the_seeded_command(tmp_path):
+    """`linearize: prediction` after --seed: the frozen linearization is the learner's
+    model linearized along its prediction of the seeded command (what the robot plays),
+    not of learning.initial_u_ff (zero); the same when the session is opened again."""
+    from ilc_pin.experiment import MODEL_UPDATES
+    from ilc_pin.learning.linearization import Linearizer
+    from ilc_pin.learning.norm_optimal import NormOptimal, predicted_trial
+
+    cfg = config_file(tmp_path, "panda_torque_circle", time={"dt": 0.001, "T": 0.5},
+                      stop={"tolerance": 1e-9, "max_iterations": 2})
+    run = tmp_path / "run"
+    assert cli("run", cfg, "--out", run, "--quiet").returncode == 0
+    session = Session(cfg, tmp_path / "s")
+    assert session.step(seed=run).command is not None
+    with np.load(tmp_path / "s" / "command.npz") as z:
+        seeded = np.array(z["command"], float)  # torque channel: the learned torque itself
+    assert np.abs(seeded).max() > 1.0
+
+    def frozen_along(u_ff0):
+        ex = session.experiment
+        update = ex.loop.phases[0].updates[0]
+        exact = NormOptimal(ex.learner, update.Q, update.R, update.S, update.solver)
+        trial = predicted_trial(ex.learner, ex.runner, u_ff0, ex.config.stop.state_limit,
+                                exact, MODEL_UPDATES)
+        return Linearizer(ex.learner)(trial)
+
+    want, zero = frozen_along(seeded), frozen_along(np.zeros_like(seeded))
+    assert np.abs(want.A - zero.A).max() > 1e-6  # the seed moves the linearization
+    for s in (session, Session(cfg, tmp_path / "s")):
+        got = s.experiment.loop.phases[0].updates[0].frozen
+        assert np.allclose(got.A, want.A, rtol=0, atol=1e-12)
+        assert np.allclose(got.B, want.B, rtol=0, atol=1e-12)

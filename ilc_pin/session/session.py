@@ -16,6 +16,7 @@ A session folder has the format of a run folder (config.yaml, summary.json, tria
                                    the measured file (name, sha256), its alignment and
                                    start-state error; the pending command
     DIR/cache/norm_optimal_*.npz   the frozen linearization of `linearize: prediction`
+                                   predicted from the first command, a --seed one too
                                    (`linearization_cache.py`; safe to delete)
 
 Trials recorded from logs go through the same learner as simulated ones: the measured log
@@ -49,7 +50,7 @@ import yaml
 
 from ilc_pin import safe_fs
 from ilc_pin.store import results
-from ilc_pin.sim.channel import robot_gains
+from ilc_pin.sim.channel import Channel, robot_gains
 from ilc_pin.config.sections import Config, load_config, parse_config
 from ilc_pin.errors import IlcError, LinearizationError, ResultsError
 from ilc_pin.experiment import Experiment, build_experiment
@@ -270,19 +271,38 @@ class Session:
                                "Config itself (or give its path)")
         self.config = config if isinstance(config, Config) else load_config(config, overrides)
         self.dir = Path(directory)
-        self.cache = LinearizationCache(self.dir)
-        self.experiment: Experiment = build_experiment(self.config, self.cache)
-        ex = self.experiment
         if self.config.output.type != "joint":
             raise SessionError("'output.type': a learning session needs a joint-space output "
                                "(the command carries joint references); task-space outputs "
                                "are learned in simulation with `ilc-pin run`")
+        self.cache = LinearizationCache(self.dir)
+        self._build(self._seeded_u_ff())
+
+    def _build(self, u_ff0: np.ndarray | None) -> None:
+        """The experiment (its loop starting from, and its frozen linearizations predicted
+        from, u_ff0: a seeded first command; None: the config's initial_u_ff or zero)."""
+        self.experiment: Experiment = build_experiment(self.config, self.cache, u_ff0)
+        ex = self.experiment
         self.loop = ex.loop
         self.gate = SafetyGate(ex)
         self.measured = MeasuredTrials.from_experiment(ex)
         self.resolved = self.config.resolved()
         self.nv = ex.robot.nv
         self.names = ex.robot.joint_names
+
+    def _seeded_u_ff(self) -> np.ndarray | None:
+        """The learned signal of command 0 of a session started with --seed (what the robot
+        played first), None for any other folder."""
+        try:
+            state = json.loads((self.dir / SESSION_FILE).read_text())
+            first = state["commands"][0]
+            if not str(first.get("source", "")).startswith("seeded from"):
+                return None
+            with np.load(self.dir / "commands" / "command_0000.npz") as z:
+                channel = Channel.from_config(self.config.channel)
+                return channel.learned(np.array(z["command"], float), z["q_ref"])
+        except (OSError, ValueError, KeyError, IndexError, TypeError):
+            return None  # not a session, or a damaged one: `_state` says what is wrong
 
     # ---- state on disk -----------------------------------------------------------------
     def _state(self) -> dict[str, Any] | None:
@@ -463,6 +483,11 @@ class Session:
         res = StepResult(self.dir, verdict=verdict, iteration=0, source=source)
         if u is None:
             return res
+        if seed is not None:  # the frozen model is predicted from the command played
+            played = self.experiment.channel.learned(
+                self.experiment.channel.command(u, self.measured.q_ref), self.measured.q_ref)
+            self.cache.pending = {}
+            self._build(played)
         state = {"format": FORMAT, "channel": self.config.channel.type, "pending": 0,
                  "stop_reason": None, "trials": [],
                  "commands": [{"iteration": 0, "phase": self.loop.phases[0].name,
