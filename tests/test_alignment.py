@@ -92,6 +92,40 @@ def test_without_stamps_the_start_is_found_by_cross_correlation(trial):
         assert np.abs(q - trial.q).max() < 5 * NOISE
 
 
+def test_a_known_latency_is_taken_out_and_the_remaining_delay_is_estimated(trial):
+    """A logger 4 samples late, latency 3 ms given: read at start + 3 ms; the delay found
+    is the 1 ms beyond it; the motion is the arm's 1 ms late, nothing marked."""
+    log = robot_log(trial, delay_samples=4, seed=5)
+    q, _, _, a = align(log, trial.t, trial.r[:, :2], MeasurementCfg(latency=0.003),
+                       q_pred=trial.q)
+    assert a.method == "command_stamps" and a.latency == 0.003 and a.start == pytest.approx(0.3)
+    assert abs(a.delay - DT) < 0.5 * DT and not a.start_from_motion
+    assert np.abs(q - motion(trial, trial.t - DT)[0]).max() < 5 * NOISE
+    exact = MeasurementCfg(start=0.3, latency=0.004)
+    q, _, _, a = align(without_stamps(log), trial.t, trial.r[:, :2], exact, q_pred=trial.q)
+    assert a.method == "start_time" and abs(a.delay) < 0.5 * DT and not a.start_from_motion
+    assert np.abs(q - trial.q).max() < 5 * NOISE
+
+
+def test_a_start_or_a_delay_found_from_the_motion_is_marked(trial):
+    """Cross-correlation (the latency is then in the start found, not added again) and a
+    compensated estimated delay are marked; stamps alone or a given latency are not."""
+    log = robot_log(trial, delay_samples=4, seed=6)
+    marked = {
+        "stamps": (log, MeasurementCfg(), False),
+        "stamps + latency": (log, MeasurementCfg(latency=0.004), False),
+        "compensated": (log, MeasurementCfg(compensate_delay=True), True),
+        "no stamps": (without_stamps(log), MeasurementCfg(), True),
+        "no stamps + latency": (without_stamps(log), MeasurementCfg(latency=0.004), True),
+    }
+    for name, (lg, cfg, want) in marked.items():
+        q, _, _, a = align(lg, trial.t, trial.r[:, :2], cfg, q_pred=trial.q)
+        assert a.start_from_motion is want, name
+        assert a.to_dict()["start_from_motion"] is want
+    assert a.latency == 0.0 and abs(a.start - 0.304) < 0.5 * DT  # latency inside the start
+    assert np.abs(q - trial.q).max() < 5 * NOISE
+
+
 def test_first_sample_starts_the_trial_at_the_first_log_sample(trial):
     log = robot_log(trial, lead_in=0.0, delay_samples=0)
     q, _, _, a = align(log, trial.t, trial.r[:, :2], MeasurementCfg(start="first_sample"))

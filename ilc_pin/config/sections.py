@@ -669,7 +669,11 @@ class MeasurementCfg(Strict):
     """How a measured trial is read and put on the trial's time grid (ilc_pin/alignment.py,
     docs/measured-data.md). start: the log time [s] of the trial's t = 0, or `command_stamps`
     (the command's start as logged), `first_sample`, or `auto` (command stamps if the log has
-    them, else the start found by matching measured and reference motion). estimate_delay:
+    them, else the start found by matching measured and the learner's predicted motion).
+    latency [s]: how much the log's samples lag the arm (a sample stamped t shows the arm at
+    t - latency), known from the robot's or logger's documentation: the log is read at
+    start + latency + t_k (docs/guide/measurement-timing.md: start is when the command
+    began on the log's clock, latency a property of the logger). estimate_delay:
     estimate the log's constant lag behind the command, within +-max_delay [s];
     compensate_delay: shift the data by it (only for a pure measurement delay; by default the
     learner sees the motion as it happened after the command's start). velocity: `measured`
@@ -680,6 +684,7 @@ class MeasurementCfg(Strict):
 
     topic: str = "/joint_states"
     start: Union[Literal["auto", "command_stamps", "first_sample"], float] = "auto"
+    latency: NonNegativeFloat = 0.0
     estimate_delay: bool = True
     max_delay: NonNegativeFloat = 0.05
     compensate_delay: bool = False

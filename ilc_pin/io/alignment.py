@@ -8,11 +8,19 @@ it. The delay d (the log's lag behind the command: measured(start + t + d) ~ q_r
 d >= 0 when the log lags) is estimated and reported, not hidden. `compensate_delay` reads the
 log at `start + d + t_k` instead, for a delay known to be in the measurement only.
 
+A known logging latency L (`measurement.latency`, from the robot's documentation: a
+sample stamped t shows the arm at t - L) is taken out: the log is read at
+`start + L + t_k`, and a delay estimated is what remains beyond L.
+
 When the log does not say when the command started (`start: auto` without command stamps),
 the start is found by matching the measured motion with the expected one (q_pred, the
 learner's prediction of the trial, when given, else the reference q_ref: then the robot's
 tracking lag counts as a later start); a start and a delay cannot then be told apart, so
-the start found includes the delay (`delay_identified` is False).
+the start found includes the delay and any latency (`delay_identified` is False; the
+latency is not added again). A J computed from such a trial, or from one read at a delay
+estimated from the motion (`compensate_delay`), is relative to a start found from the
+motion (`Alignment.start_from_motion`): it says how well the motion matches the reference
+once shifted to fit best, which hides any lag of the arm (docs/guide/measurement-timing.md).
 
 Resampling: the log (any rate, jittered stamps) is interpolated onto a uniform grid at its
 median rate by a cubic spline through its samples; on that grid an optional zero-phase
@@ -56,7 +64,11 @@ class Alignment:
     "measured" or "estimated (<differentiator>)"; delay_identified: the delay could be told
     apart from the start; delay_compensated: the data were read at start + delay + t;
     antialias_hz / lowpass_hz: zero-phase low-pass cut-offs applied (None: none);
-    residual_rms [rad]: RMS of measured minus q_ref on the grid (a check of the match).
+    residual_rms [rad]: RMS of measured minus q_ref on the grid (a check of the match);
+    latency [s]: the known logging latency taken out (the data were read at start +
+    latency + t); start_from_motion: the time at which the data were read was found by
+    matching the motion (a start found by cross-correlation, or a compensated delay
+    estimated from the motion), so a J of the trial is relative to that start.
     """
 
     start: float
@@ -69,6 +81,8 @@ class Alignment:
     antialias_hz: float | None = None
     lowpass_hz: float | None = None
     residual_rms: float = float("nan")
+    latency: float = 0.0
+    start_from_motion: bool = False
 
     def to_dict(self) -> dict:
         """Plain JSON-able data."""
@@ -105,17 +119,20 @@ def align(log_: MeasuredLog, t: np.ndarray, q_ref: np.ndarray, cfg: MeasurementC
     command_t0 = log_.command_t0 if command_t0 is None else command_t0
     s, delay, method = _locate(log_, uniform, target, t, cfg, command_t0)
     identified = method != "cross_correlation"
-    shift = delay if cfg.compensate_delay else 0.0
+    latency = cfg.latency if identified else 0.0  # a start found from the motion has it
+    compensated = bool(cfg.compensate_delay and identified)
+    shift = latency + (delay if compensated else 0.0)
     tau = s + shift + t
     _check_cover(log_, origin + s + shift, float(t[-1]), _hint(method))
     _check_gaps(local, tau[0], tau[-1], origin)
     q = uniform.q(tau)
     v = uniform.v(tau)
-    u = None if uniform.u is None else uniform.u(tau[:-1])
+    u = None if uniform.u is None else uniform.u(tau[:-1])  # a logger's lag is in u too
     residual = float(np.sqrt(np.mean((q - q_ref) ** 2)))
+    from_motion = not identified or (compensated and delay != 0.0)
     return q, v, u, Alignment(origin + s, delay, method, log_.rate_hz, uniform.velocity,
-                              identified, bool(cfg.compensate_delay and identified),
-                              uniform.antialias_hz, cfg.lowpass_hz, residual)
+                              identified, compensated, uniform.antialias_hz, cfg.lowpass_hz,
+                              residual, latency, from_motion)
 
 
 def _locate(log_: MeasuredLog, uniform: "_Uniform", target: np.ndarray, t: np.ndarray,
@@ -130,10 +147,11 @@ def _locate(log_: MeasuredLog, uniform: "_Uniform", target: np.ndarray, t: np.nd
     s = start - origin
     if not cfg.estimate_delay:
         return s, 0.0, method
-    _check_cover(log_, start, T, _hint(method))
-    lo = max(s - cfg.max_delay, 0.0)
-    hi = min(s + cfg.max_delay, float(log_.t[-1]) - origin - T)
-    delay = uniform.best_start(target, dT, lo, max(lo, hi)) - s
+    read = s + cfg.latency  # the delay searched is what remains beyond the known latency
+    _check_cover(log_, start + cfg.latency, T, _hint(method))
+    lo = max(read - cfg.max_delay, 0.0)
+    hi = min(read + cfg.max_delay, float(log_.t[-1]) - origin - T)
+    delay = uniform.best_start(target, dT, lo, max(lo, hi)) - read
     if cfg.max_delay > 0 and abs(abs(delay) - cfg.max_delay) < dT:
         log.warning("estimated delay %.4g s is at the search limit measurement.max_delay = "
                     "%.4g s; the motion may not match the reference", delay, cfg.max_delay)
