@@ -75,6 +75,7 @@ class Progress:
     best_J: float
     elapsed: float
     phase: str
+    note: str = ""  # e.g. a measured trial's J is relative to a start found from the motion
 
 
 @dataclass(frozen=True)

@@ -268,3 +268,69 @@ def test_the_python_api_takes_a_measured_log_object(tmp_path, short):
     assert res.alignment["method"] == "command_stamps"
     with pytest.raises(IlcError, match="--seed starts a session"):
         s.step(log, seed=tmp_path)
+
+
+LAG = 0.004  # [s] the logger's lag behind the arm in issue 22's case
+
+
+def lagging_session(tmp_path: Path, capsys, measurement: dict, steps: int = 5
+                    ) -> tuple[list[float], list[float], list[str], Path]:
+    """Issue 22's case: the Panda torque config on a robot the learner does not know, a
+    logger 4 ms behind the arm, stamps on the trial's own clock after a 0.3 s lead-in, no
+    command stamps. Returns the tool's J, the arm's true J, each step's output, the folder."""
+    data = yaml.safe_load((ROBOT_CONFIGS / "panda_torque_circle.yaml").read_text())
+    data["measurement"] = measurement
+    cfg = tmp_path / "panda.yaml"
+    cfg.write_text(yaml.safe_dump(data, sort_keys=False))
+    robot = Robot(data)
+    directory = tmp_path / "s"
+    assert main(["step", str(cfg), "--session", str(directory)]) == 0
+    tool, arm, outs = [], [], []
+    for i in range(steps):
+        true, log = robot.play(directory / "command.npz", delay_samples=4, lead_in=0.3, t0=-0.3)
+        path = write_log(tmp_path / f"t{i}.npz", dataclasses.replace(log, command_t0=None))
+        capsys.readouterr()
+        assert main(["step", str(cfg), "--session", str(directory), "--measured",
+                     str(path)]) == 0
+        outs.append(capsys.readouterr().out)
+        arm.append(true.J)
+        if not (directory / "command.npz").exists():
+            break
+    tool = json.loads((directory / "summary.json").read_text())["J"]
+    return tool, arm, outs, directory
+
+
+def test_with_the_loggers_latency_given_the_tools_J_is_the_arms_J(tmp_path, capsys):
+    """start 0 (the stamps are the trial's clock) and latency 4 ms: every trial's J agrees
+    with the simulated arm's own J within a factor 2 (measured 1.00, 1.01, 1.79: the log's
+    1e-4 rad noise adds about 6e-8 rad^2 at convergence), and nothing is marked."""
+    tool, arm, outs, directory = lagging_session(tmp_path, capsys,
+                                                 {"start": 0.0, "latency": LAG})
+    assert "stop rule: converged: no new command written" in outs[-1]
+    assert arm[-1] < 1e-6 and len(tool) == len(arm)
+    for j_tool, j_arm in zip(tool, arm):
+        assert 0.5 < j_tool / j_arm < 2.0, (tool, arm)
+    summary = json.loads((directory / "summary.json").read_text())
+    assert summary["J_relative_to"] == ["stamps"] * len(tool)
+    assert not any("relative to a start found from the motion" in out for out in outs)
+    state = json.loads((directory / "session.json").read_text())
+    assert all(e["alignment"]["latency"] == LAG for e in state["trials"])
+
+
+def test_without_stamps_every_J_is_marked_and_the_way_out_is_said_once(tmp_path, capsys):
+    """start: auto on a log without command stamps: the start is found from the motion;
+    every J printed and stored says so, "converged" too, and the note on how to give
+    command stamps or a latency comes once, at the first trial."""
+    tool, arm, outs, directory = lagging_session(tmp_path, capsys, {})
+    mark = "relative to a start found from the motion"
+    for i, out in enumerate(outs):
+        assert re.search(rf"trial {i} \(t{i}\.npz\): J = \S+ rad\^2 \({mark}\); best J = "
+                         rf"\S+ \({mark}\)", out), out
+        assert ("note: J is relative to a start found from the motion" in out) == (i == 0)
+    assert "measurement.latency" in outs[0] and "command_t0" in outs[0]
+    assert f"stop rule: converged (on J {mark}): no new command written" in outs[-1]
+    summary = json.loads((directory / "summary.json").read_text())
+    assert summary["J_relative_to"] == ["motion"] * len(tool) and summary["converged"]
+    state = json.loads((directory / "session.json").read_text())
+    assert [e["J_relative_to"] for e in state["trials"]] == ["motion"] * len(tool)
+    assert all(e["alignment"]["method"] == "cross_correlation" for e in state["trials"])

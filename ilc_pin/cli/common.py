@@ -36,8 +36,9 @@ def progress_line(p: Progress) -> str:
     phase = f"  [{p.phase}]" if p.phase != "tracking" else ""
     w = t.extra.get("manipulability")
     manip = f"  w_min = {np.nanmin(w):.3g}" if w is not None and np.isfinite(w).any() else ""
+    note = f"  ({p.note})" if p.note else ""
     return (f"iter {t.index:3d}  J = {J:>11}  best = {p.best_J:.4e}  "
-            f"t = {p.elapsed:6.2f} s{manip}{phase}")
+            f"t = {p.elapsed:6.2f} s{manip}{phase}{note}")
 
 
 def fmt_J(x: float | None) -> str:

@@ -155,8 +155,15 @@ def _on_sigterm() -> signal.Handlers | None:
 def final_line(summary: dict, out_dir: Path) -> str:
     """`converged after 27 iterations: J = ... (best ... at trial ...); results in DIR`."""
     J, best = (summary["J"] or [None])[-1], summary["best_J"]
-    return (f"{summary['stop_reason']} after {summary['iterations']} iterations: J = {fmt_J(J)} "
-            + (f"(best {fmt_J(best)} at trial {summary['best_trial']}); "
+    marks = summary.get("J_relative_to") or []  # measured trials (plant.type: external)
+    mark = (" (relative to a start found from the motion)"
+            if marks and marks[-1] == "motion" else "")
+    best_mark = (" (relative to a start found from the motion)"
+                 if summary["best_trial"] is not None and summary["best_trial"] < len(marks)
+                 and marks[summary["best_trial"]] == "motion" else "")
+    return (f"{summary['stop_reason']} after {summary['iterations']} iterations: J = {fmt_J(J)}"
+            f"{mark} "
+            + (f"(best {fmt_J(best)}{best_mark} at trial {summary['best_trial']}); "
                if summary["best_trial"] is not None else
                "(no trial finished finite); " if summary["J"] else "(no trial recorded); ")
             + f"results in {out_dir}")

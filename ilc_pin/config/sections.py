@@ -673,7 +673,8 @@ class MeasurementCfg(Strict):
     latency [s]: how much the log's samples lag the arm (a sample stamped t shows the arm at
     t - latency), known from the robot's or logger's documentation: the log is read at
     start + latency + t_k (docs/guide/measurement-timing.md: start is when the command
-    began on the log's clock, latency a property of the logger). estimate_delay:
+    began on the log's clock, latency a property of the logger; null: not known, read as
+    0 and said once per session when a delay is found). estimate_delay:
     estimate the log's constant lag behind the command, within +-max_delay [s];
     compensate_delay: shift the data by it (only for a pure measurement delay; by default the
     learner sees the motion as it happened after the command's start). velocity: `measured`
@@ -684,7 +685,7 @@ class MeasurementCfg(Strict):
 
     topic: str = "/joint_states"
     start: Union[Literal["auto", "command_stamps", "first_sample"], float] = "auto"
-    latency: NonNegativeFloat = 0.0
+    latency: NonNegativeFloat | None = None
     estimate_delay: bool = True
     max_delay: NonNegativeFloat = 0.05
     compensate_delay: bool = False

@@ -119,7 +119,7 @@ def align(log_: MeasuredLog, t: np.ndarray, q_ref: np.ndarray, cfg: MeasurementC
     command_t0 = log_.command_t0 if command_t0 is None else command_t0
     s, delay, method = _locate(log_, uniform, target, t, cfg, command_t0)
     identified = method != "cross_correlation"
-    latency = cfg.latency if identified else 0.0  # a start found from the motion has it
+    latency = (cfg.latency or 0.0) if identified else 0.0  # a found start includes it
     compensated = bool(cfg.compensate_delay and identified)
     shift = latency + (delay if compensated else 0.0)
     tau = s + shift + t
@@ -147,8 +147,8 @@ def _locate(log_: MeasuredLog, uniform: "_Uniform", target: np.ndarray, t: np.nd
     s = start - origin
     if not cfg.estimate_delay:
         return s, 0.0, method
-    read = s + cfg.latency  # the delay searched is what remains beyond the known latency
-    _check_cover(log_, start + cfg.latency, T, _hint(method))
+    read = s + (cfg.latency or 0.0)  # the delay searched is what remains beyond the latency
+    _check_cover(log_, origin + read, T, _hint(method))
     lo = max(read - cfg.max_delay, 0.0)
     hi = min(read + cfg.max_delay, float(log_.t[-1]) - origin - T)
     delay = uniform.best_start(target, dT, lo, max(lo, hi)) - read

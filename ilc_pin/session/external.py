@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import collections
 import importlib
+import json
 import logging
 import os
 import shutil
@@ -362,7 +363,7 @@ def run_external(cfg: Config, out_dir: Path, resume: bool = False,
     """Learn with every trial played by the external robot of `cfg.plant.external` (or by
     `player`); returns the summary (also in out_dir/summary.json)."""
     from ilc_pin.store.lock import LOCK_NAME  # an empty lock file is no run
-    from ilc_pin.session.session import SESSION_FILE, Session
+    from ilc_pin.session.session import MARK, SESSION_FILE, Session
 
     out_dir = Path(out_dir)
     if out_dir.exists() and any(p.name != LOCK_NAME for p in out_dir.iterdir()) and not resume:
@@ -396,7 +397,10 @@ def run_external(cfg: Config, out_dir: Path, resume: bool = False,
                          f"the measured trial {command.iteration} is unusable: {exc}")
         if step.trial is not None and on_trial is not None:
             on_trial(Progress(step.trial, float("nan") if step.best_J is None else step.best_J,
-                              time.perf_counter() - start, step.trial.phase))
+                              time.perf_counter() - start, step.trial.phase,
+                              MARK.strip() if step.from_motion else ""))
+        if step.hint is not None:
+            log.warning("%s", step.hint)
         if step.refused:
             why = step.verdict.line() if step.verdict else "; ".join(step.lines())
             return _stop(session, out_dir, "refused", (
@@ -419,17 +423,22 @@ def _as_file(measured: Any, out_dir: Path, i: int) -> Path:
 
 
 def _read_summary(out_dir: Path) -> dict[str, Any]:
-    import json
-
     return dict(json.loads((out_dir / "summary.json").read_text()))
 
 
 def _stop(session: Any, out_dir: Path, reason: str, detail: str) -> dict[str, Any]:
     """Write the summary of a run stopped by the robot side or the safety gate; the
     session itself (its trials and pending command) is unchanged, so --resume continues."""
+    from ilc_pin.session.session import SESSION_FILE, relative_to
+
     trials = [results.read_trial(p) for p in results.list_trials(out_dir)]
     if trials:
-        summary = session.loop.summary(trials, reason, detail) | {"session": True}
+        try:
+            state = json.loads((out_dir / SESSION_FILE).read_text())
+        except (OSError, ValueError):
+            state = None
+        summary = session.loop.summary(trials, reason, detail) | {
+            "session": True, "J_relative_to": relative_to(state)}
     else:
         summary = {"iterations": 0, "J": [], "stop_reason": reason, "converged": False,
                    "best_J": None, "best_trial": None, "phases": [], "stop_detail": detail,

@@ -93,6 +93,9 @@ class StepResult:
     refused_start: str | None = None
     source: str | None = None
     unchanged: bool = False
+    from_motion: bool = False
+    best_from_motion: bool = False
+    hint: str | None = None
 
     @property
     def refused(self) -> bool:
@@ -104,24 +107,30 @@ class StepResult:
         out: list[str] = []
         if self.trial is not None:
             best = ("" if self.best_trial is None else
-                    f"; best J = {_fmt(self.best_J)} (trial {self.best_trial})")
+                    f"; best J = {_fmt(self.best_J)}{_mark(self.best_from_motion)} "
+                    f"(trial {self.best_trial})")
             out.append(f"trial {self.trial.index} ({self.measured}): J = {_fmt(self.trial.J)} "
-                       f"rad^2{best}")
+                       f"rad^2{_mark(self.from_motion)}{best}")
             if self.alignment:
                 out.append("alignment: " + _alignment_text(self.alignment))
         out += [f"warning: {w}" for w in self.warnings]
+        if self.hint is not None:
+            out.append(f"note: {self.hint}")
         if self.refused_start is not None:
             out.append(f"safety: REFUSED, nothing recorded: {self.refused_start}")
             return out
         if self.trial is not None:
+            reason = self.stop_reason
+            if reason is not None and self.from_motion and reason != "diverged":
+                reason += f" (on J{MARK})"
             if self.stop_reason is None:
                 out.append("stop rule: keep learning")
             elif self.command is None and self.verdict is None:
-                out.append(f"stop rule: {self.stop_reason}: no new command written"
+                out.append(f"stop rule: {reason}: no new command written"
                            + (" (--force-next writes one)" if self.stop_reason != "diverged"
                               else ""))
             else:
-                out.append(f"stop rule: {self.stop_reason}; a next command was asked for")
+                out.append(f"stop rule: {reason}; a next command was asked for")
         if self.verdict is not None:
             out.append(self.verdict.line())
         elif self.trial is not None:
@@ -135,6 +144,38 @@ class StepResult:
             out.append(f"the command for trial {self.iteration} is pending: "
                        f"{self.directory / 'command.npz'}; play it and record the trial")
         return out
+
+
+#: The mark on every J relative to a start found from the motion (`Alignment.start_from_motion`).
+MARK = " relative to a start found from the motion"
+#: Said once per session, at the first trial so marked.
+START_HINT = (
+    "J is relative to a start found from the motion: the log does not say when the command "
+    "started, so the trial was read where its motion matches the learner's prediction best, "
+    "which hides any lag of the arm or the logger (J can be optimistic; the arm's own J may "
+    "be larger). To get the arm's J, give the command's start: command stamps in the log "
+    "(CSV: a first line '# command_t0: <log time [s]>'; NPZ: an array command_t0; a bag: a "
+    "/ilc_pin/command_start message), or measurement.start: <the command's start on the "
+    "log's clock [s]> (0 when the log's stamps are the trial's own clock), and the logger's "
+    "lag behind the arm from the robot's documentation as measurement.latency [s] (see "
+    "docs/guide/measurement-timing.md)")
+DELAY_HINT = (
+    "J is relative to a start found from the motion: measurement.compensate_delay reads the "
+    "log at the delay estimated from the motion, which hides any lag of the arm. If the "
+    "delay is the logger's alone, give it as measurement.latency [s] (from the robot's "
+    "documentation) instead (see docs/guide/measurement-timing.md)")
+
+LATENCY_HINT = (
+    "the log lags the command by {delay:.3g} ms in trial {index} (estimated against the "
+    "learner's prediction of the trial, so it includes what the model gets wrong of the "
+    "arm's own lag); J is read at the log's stamps, so a lag of the logger behind the arm "
+    "stays in J and, once learned, hides there (the arm leads by it). Give the logger's lag "
+    "from the robot's documentation as measurement.latency [s] (0 if it has none; either "
+    "silences this note; see docs/guide/measurement-timing.md)")
+
+
+def _mark(from_motion: bool) -> str:
+    return f" ({MARK.strip()})" if from_motion else ""
 
 
 def _sets(overrides: Any) -> str:
@@ -156,10 +197,13 @@ def _alignment_text(a: dict[str, Any]) -> str:
     known = {"start", "method", "delay", "delay_compensated", "log_rate_hz", "velocity"}
     if not known <= set(a):
         return ", ".join(f"{k} = {_short(v)}" for k, v in a.items())
+    delay = ("delay included in the start found" if a.get("delay_identified") is False else
+             f"delay {1e3 * float(a['delay']):.2f} ms "
+             f"({'compensated' if a['delay_compensated'] else 'not compensated'})")
     text = (f"trial starts at log time {_short(float(a['start']))} s ({a['method']}), "
-            f"delay {1e3 * float(a['delay']):.2f} ms "
-            f"({'compensated' if a['delay_compensated'] else 'not compensated'}), "
-            f"log {float(a['log_rate_hz']):.1f} Hz, velocity {a['velocity']}")
+            f"{delay}, log {float(a['log_rate_hz']):.1f} Hz, velocity {a['velocity']}")
+    if a.get("latency"):
+        text += f", latency {1e3 * float(a['latency']):.3g} ms taken out"
     if a.get("residual_rms") is not None:
         text += f", RMS from q_ref {1e3 * float(a['residual_rms']):.3g} mrad"
     return text
@@ -397,11 +441,16 @@ class Session:
             extra += [self.dir / (name + ".npz"), self.dir / (name + ".csv")]
         return extra
 
-    def _summary(self, trials: list[Trial], reason: str) -> dict[str, Any]:
+    def _summary(self, trials: list[Trial], reason: str,
+                 state: dict[str, Any] | None = None) -> dict[str, Any]:
+        """summary.json; J_relative_to: per trial "motion" (its J is relative to a start
+        found from the motion) or "stamps"."""
         if not trials:
             return {"iterations": 0, "J": [], "stop_reason": reason, "converged": False,
-                    "best_J": None, "best_trial": None, "phases": [], "session": True}
-        return self.loop.summary(trials, reason) | {"session": True}
+                    "best_J": None, "best_trial": None, "phases": [], "session": True,
+                    "J_relative_to": []}
+        return self.loop.summary(trials, reason) | {
+            "session": True, "J_relative_to": relative_to(state)}
 
     # ---- seeding -------------------------------------------------------------------------
     def seed_u_ff(self, run_dir: str | Path) -> np.ndarray:
@@ -548,8 +597,9 @@ class Session:
         trials = self._trials(state)
         u_ff = self._u_of_command(pending)
         phase = state["commands"][pending]["phase"]
-        before = trials[-1] if trials else None
-        q_pred = self.gate.predict(u_ff, before, before.u_ff if before else None)[1]
+        # the learner's own prediction of this trial, not one anchored on the last measured
+        # trial (whose start or delay, found from the motion, would be found again)
+        q_pred = self.gate.predict(u_ff)[1]
         trial, alignment = self.measured.trial(pending, u_ff, log_, phase,
                                                getattr(log_, "command_t0", None), q_pred)
         align_dict = alignment.to_dict() if hasattr(alignment, "to_dict") else dict(alignment)
@@ -570,6 +620,7 @@ class Session:
                               "file": str(measured) if isinstance(measured, (str, Path))
                               else None},
                  "alignment": align_dict,
+                 "J_relative_to": "motion" if align_dict.get("start_from_motion") else "stamps",
                  "start_error": {"rad": err, "joint": self.names[j]}}
         copy = None
         if isinstance(measured, (str, Path)):
@@ -590,8 +641,12 @@ class Session:
         res = StepResult(self.dir, last if recorded else None,
                          recorded[2] if recorded else None,
                          results.finite_or_none(trials[best_i].J), best_i, reason)
+        marks = relative_to(state)
+        res.best_from_motion = marks[best_i] == "motion"
         if recorded:
             res.alignment, res.warnings = recorded[3], recorded[4]
+            res.from_motion = marks[-1] == "motion"
+            res.hint, state = self._hint(state, last, res.alignment or {}, res.from_motion)
         u_next = phase = None
         if reason is None or forced:
             if reason == "diverged" and not np.isfinite(last.J):
@@ -631,17 +686,39 @@ class Session:
         state = dict(state, commands=commands, pending=iteration if u_next is not None else None,
                      stop_reason=stop)
         results.write_json(tx.path("summary.json"),
-                           self._summary(trials, stop or "running"))
+                           self._summary(trials, stop or "running", state))
         results.write_json(tx.path(SESSION_FILE), state)
         self._stage_cache(tx)
         tx.commit()
         return res
+
+    def _hint(self, state: dict[str, Any], trial: Trial, a: dict[str, Any],
+              from_motion: bool) -> tuple[str | None, dict[str, Any]]:
+        """(the note to print once per session for this trial or None, the state that
+        remembers it was given)."""
+        if from_motion:
+            text = DELAY_HINT if a.get("method") != "cross_correlation" else START_HINT
+        elif (self.config.measurement.latency is None and a.get("delay") is not None
+              and abs(float(a["delay"])) > self.config.time.dt):
+            text = LATENCY_HINT.format(delay=1e3 * float(a["delay"]), index=trial.index)
+        else:
+            return None, state
+        key = "latency_hint_given" if text.startswith("the log lags") else "start_hint_given"
+        if state.get(key):
+            return None, state
+        return text, dict(state, **{key: True})
 
     def _stage_cache(self, tx: _Transaction) -> None:
         """The frozen linearizations computed (not read) when this session was opened."""
         for rel, data in self.cache.pending.items():
             tx.write_bytes(rel, data)
         self.cache.pending = {}
+
+
+def relative_to(state: dict[str, Any] | None) -> list[str]:
+    """Per recorded trial of a session state: "motion" when its J is relative to a start
+    found from the motion, else "stamps"."""
+    return [entry.get("J_relative_to", "stamps") for entry in (state or {}).get("trials", [])]
 
 
 def load_session(directory: str | Path) -> dict[str, Any]:
