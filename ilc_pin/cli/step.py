@@ -37,6 +37,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    dest="overrides", help="override a config value, as `run --set` (VALUE "
                    "is YAML; recorded in the session's config.yaml): every step of a session "
                    "must give the same --set values")
+    p.add_argument("--max-log-mb", type=float, metavar="MB", default=None,
+                   help="size budget of the measured log (default 64 MB; a larger log is "
+                        "refused before it is read)")
     p.set_defaults(func=cmd_step)
 
 
@@ -45,7 +48,8 @@ def cmd_step(args: argparse.Namespace) -> int:
 
     session = Session(Path(args.config), Path(args.session), args.overrides)
     result = session.step(args.measured and Path(args.measured), seed=args.seed,
-                          clip=args.clip, force_next=args.force_next, rate_hz=args.rate)
+                          clip=args.clip, force_next=args.force_next, rate_hz=args.rate,
+                          max_log_mb=args.max_log_mb)
     for line in result.lines():
         print(line)
     return REFUSED if result.refused else 0
