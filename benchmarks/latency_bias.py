@@ -11,6 +11,9 @@ clock (t = 0 when the command starts) and no command stamps. Each step goes thro
 - start 0:  `measurement.start: 0` (the stamps are the trial's clock), no latency given;
 - latency:  `measurement.start: 0, measurement.latency: 0.004`.
 
+and, as a check of the estimator itself, `start 0` once more on an arm that is exactly
+the learner's model ("exact arm": there the only lag left is the logger's 4 ms).
+
 Per trial it prints the tool's J, the arm's true J (the simulated arm's own trial), their
 ratio, and the estimate the tool made: the start found (auto; its bias against the
 arm's true 4 ms is start - 0.004 s) or the delay estimated beyond the given start and
@@ -41,23 +44,36 @@ from robot_loop import Robot  # noqa: E402
 LAG = 0.004  # [s] the logger's lag behind the arm
 LEAD_IN = 0.3  # [s]
 SETTINGS = {"auto": {}, "start 0": {"start": 0.0},
-            "latency": {"start": 0.0, "latency": LAG}}
+            "latency": {"start": 0.0, "latency": LAG}, "start 0, exact arm": {"start": 0.0}}
+
+
+class ExactRobot(Robot):
+    """The arm is the learner's own model (no inertia, friction or servo error)."""
+
+    def __init__(self, data: dict) -> None:
+        from ilc_pin.config.sections import parse_config
+        from ilc_pin.experiment import build_experiment
+
+        self.experiment = build_experiment(parse_config(data))
+        self.names = self.experiment.robot.joint_names
+        self.trials = 0
 
 
 def run(name: str, measurement: dict, steps: int, folder: Path) -> list[dict]:
     data = yaml.safe_load((ROOT / "configs" / "robot" / "panda_torque_circle.yaml").read_text())
     data["measurement"] = measurement
-    cfg = folder / f"{name.replace(' ', '_')}.yaml"
+    slug = name.replace(" ", "_").replace(",", "")
+    cfg = folder / f"{slug}.yaml"
     cfg.write_text(yaml.safe_dump(data, sort_keys=False))
-    robot = Robot(data)
-    directory = folder / f"session_{name.replace(' ', '_')}"
+    robot = ExactRobot(data) if "exact" in name else Robot(data)
+    directory = folder / f"session_{slug}"
     Session(cfg, directory).step()
     rows = []
     for i in range(steps):
         true, log = robot.play(directory / "command.npz", delay_samples=round(LAG / 0.001),
                                lead_in=LEAD_IN, t0=-LEAD_IN)
         log = dataclasses.replace(log, command_t0=None)  # no command stamps
-        path = write_log(folder / f"{name.replace(' ', '_')}_{i}.npz", log)
+        path = write_log(folder / f"{slug}_{i}.npz", log)
         res = Session(cfg, directory).step(path)
         a = res.alignment or {}
         estimate = (a["start"] - LAG if a["method"] == "cross_correlation"

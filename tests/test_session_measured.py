@@ -323,6 +323,7 @@ def lagging_session(tmp_path: Path, capsys, measurement: dict, steps: int = 5
     command stamps. Returns the tool's J, the arm's true J, each step's output, the folder."""
     data = yaml.safe_load((ROBOT_CONFIGS / "panda_torque_circle.yaml").read_text())
     data["measurement"] = measurement
+    tmp_path.mkdir(parents=True, exist_ok=True)
     cfg = tmp_path / "panda.yaml"
     cfg.write_text(yaml.safe_dump(data, sort_keys=False))
     robot = Robot(data)
@@ -377,3 +378,18 @@ def test_without_stamps_every_J_is_marked_and_the_way_out_is_said_once(tmp_path,
     state = json.loads((directory / "session.json").read_text())
     assert [e["J_relative_to"] for e in state["trials"]] == ["motion"] * len(tool)
     assert all(e["alignment"]["method"] == "cross_correlation" for e in state["trials"])
+
+
+def test_a_delay_found_without_a_given_latency_is_said_once_and_latency_0_silences_it(
+        tmp_path, capsys):
+    """start 0 from the stamps but no latency: J is not marked (it is read at the stamps),
+    the note that a logger's lag would stay in J comes once; `latency: 0` says the logger
+    has none, and no note comes."""
+    _, _, outs, directory = lagging_session(tmp_path / "a", capsys, {"start": 0.0}, steps=2)
+    for i, out in enumerate(outs):
+        assert "relative to a start found from the motion" not in out
+        assert ("note: the log lags the command by" in out) == (i == 0), out
+    assert "measurement.latency" in outs[0]
+    _, _, outs, _ = lagging_session(tmp_path / "b", capsys, {"start": 0.0, "latency": 0.0},
+                                    steps=1)
+    assert "note:" not in outs[0]
