@@ -301,9 +301,11 @@ from hypothesis import strategies as st  # noqa: E402
        lowpass=st.one_of(st.none(), st.floats(0.5, 300.0)),
        velocity=st.sampled_from(["auto", "measured", "estimate"]),
        window=st.floats(0.001, 0.2), grid_step=st.sampled_from([1, 4, 10]),
-       has_v=st.booleans(), stamps=st.booleans(), seed=st.integers(0, 3))
+       has_v=st.booleans(), stamps=st.booleans(), seed=st.integers(0, 3),
+       latency=st.one_of(st.none(), st.floats(0.0, 0.5)))
 def test_any_log_is_aligned_or_refused_with_a_measured_data_error(
-        rate, duration, offset, start, lowpass, velocity, window, grid_step, has_v, stamps, seed):
+        rate, duration, offset, start, lowpass, velocity, window, grid_step, has_v, stamps, seed,
+        latency):
     trial = planar_trial()
     rng = np.random.default_rng(seed)
     n = max(2, int(duration * rate))
@@ -312,7 +314,7 @@ def test_any_log_is_aligned_or_refused_with_a_measured_data_error(
     log = MeasuredLog(t, q, q * 0.5 if has_v else None, None, NAMES, "fuzz",
                       0.2 if stamps else None)
     cfg = MeasurementCfg(start=start, lowpass_hz=lowpass, velocity=velocity,
-                         differentiator=DifferentiatorCfg(window=window))
+                         differentiator=DifferentiatorCfg(window=window), latency=latency)
     grid = trial.t[::grid_step]
     try:
         qa, va, _, a = align(log, grid, trial.r[::grid_step, :2], cfg)
