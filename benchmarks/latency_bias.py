@@ -37,9 +37,10 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "tests"))
 
-from ilc_pin.io.logwriters import write_log  # noqa: E402
-from ilc_pin.session.session import Session  # noqa: E402
-from robot_loop import Robot  # noqa: E402
+from robot_loop import Robot
+
+from ilc_pin.io.logwriters import write_log
+from ilc_pin.session.session import Session
 
 LAG = 0.004  # [s] the logger's lag behind the arm
 LEAD_IN = 0.3  # [s]
@@ -93,14 +94,14 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for name, measurement in SETTINGS.items():
             rows = run(name, measurement, args.steps, Path(tmp))
-            print(f"\n{name}: measurement {measurement or '(defaults)'}")
+            print(f"\n{name}: measurement {measurement or '(defaults)'!s}")
             print("trial  tool J      arm's J     tool/arm  method             start [ms]  "
                   "delay [ms]  bias [ms]  marked  stop")
             for r in rows:
                 print(f"{r['trial']:5d}  {r['J']:.3e}   {r['true_J']:.3e}   "
                       f"{r['J'] / r['true_J']:8.3f}  {r['method']:<18} "
                       f"{1e3 * r['start']:10.3f}  {1e3 * r['delay']:10.3f}  "
-                      f"{1e3 * r['bias']:9.3f}  {str(r['marked']):<6}  {r['stop']}")
+                      f"{1e3 * r['bias']:9.3f}  {r['marked']!s:<6}  {r['stop']}")
             bias = np.array([r["bias"] for r in rows])
             print(f"bias of the estimate over {len(rows)} trials: mean {1e3 * bias.mean():.3f} "
                   f"ms, range {1e3 * bias.min():.3f} to {1e3 * bias.max():.3f} ms")

@@ -365,7 +365,7 @@ def test_without_stamps_every_J_is_marked_and_the_way_out_is_said_once(tmp_path,
     """start: auto on a log without command stamps: the start is found from the motion;
     every J printed and stored says so, "converged" too, and the note on how to give
     command stamps or a latency comes once, at the first trial."""
-    tool, arm, outs, directory = lagging_session(tmp_path, capsys, {})
+    tool, _, outs, directory = lagging_session(tmp_path, capsys, {})
     mark = "relative to a start found from the motion"
     for i, out in enumerate(outs):
         assert re.search(rf"trial {i} \(t{i}\.npz\): J = \S+ rad\^2 \({mark}\); best J = "
@@ -385,7 +385,7 @@ def test_a_delay_found_without_a_given_latency_is_said_once_and_latency_0_silenc
     """start 0 from the stamps but no latency: J is not marked (it is read at the stamps),
     the note that a logger's lag would stay in J comes once; `latency: 0` says the logger
     has none, and no note comes."""
-    _, _, outs, directory = lagging_session(tmp_path / "a", capsys, {"start": 0.0}, steps=2)
+    _, _, outs, _ = lagging_session(tmp_path / "a", capsys, {"start": 0.0}, steps=2)
     for i, out in enumerate(outs):
         assert "relative to a start found from the motion" not in out
         assert ("note: the log lags the command by" in out) == (i == 0), out
