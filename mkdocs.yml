@@ -65,6 +65,7 @@ nav:
       - Real robots: guide/real-robots.md
       - Measured trial formats: measured-data.md
       - Measured logs and session folders: guide/measured-logs.md
+      - "Measurement timing: when J is the arm's J": guide/measurement-timing.md
       - MuJoCo: guide/mujoco.md
       - Sweeps: guide/sweeping.md
       - Sweep files, limits and exit codes: guide/sweeps.md
