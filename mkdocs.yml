@@ -60,9 +60,11 @@ nav:
       - Configuration reference: guide/configuration.md
       - Robots and your own arm: guide/robots.md
       - Norm-optimal ILC and the check: guide/learning.md
+      - Constrained ILC: guide/learning-laws.md
       - Results on disk: guide/results.md
       - Figures and the viewer: guide/viewer.md
       - Real robots: guide/real-robots.md
+      - A Franka arm through libfranka: guide/franka.md
       - Measured trial formats: measured-data.md
       - Measured logs and session folders: guide/measured-logs.md
       - "Measurement timing: when J is the arm's J": guide/measurement-timing.md

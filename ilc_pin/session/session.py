@@ -52,7 +52,7 @@ import pinocchio as pin
 from ilc_pin import safe_fs
 from ilc_pin.config.safe_yaml import YamlError, dump_yaml, read_yaml
 from ilc_pin.config.sections import Config, load_config, parse_config
-from ilc_pin.errors import IlcError, LinearizationError, ResultsError, cut
+from ilc_pin.errors import IlcError, LinearizationError, ResultsError, SolverError, cut
 from ilc_pin.experiment import Experiment, build_experiment
 from ilc_pin.session.safety import SafetyGate, Verdict, start_error
 from ilc_pin.session.sources import MeasuredTrials
@@ -742,6 +742,9 @@ class Session:
                 phase, u_next = self.loop.next_input(trials)
             except LinearizationError as exc:
                 reason, res.stop_reason = "linearization_failed", "linearization_failed"
+                res.warnings.append(str(exc))
+            except SolverError as exc:
+                reason, res.stop_reason = "solver_failed", "solver_failed"
                 res.warnings.append(str(exc))
         if u_next is not None:
             u_last = last.u_ff
