@@ -4,6 +4,7 @@ command on a simulated arm the learner does not know exactly and logs it as a ro
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -21,14 +22,17 @@ class SimRobot:
     returns: "log" (a MeasuredLog), "path" (a CSV file written beside the config), or
     "dict" (t, q, v arrays); fail_at: raise in that trial while the file `marker` does
     not exist (then creates it, so a resumed run gets past the failure); exit_code: fail
-    by calling sys.exit(exit_code) instead, as robot code that ends itself does."""
+    by calling sys.exit(exit_code) instead, as robot code that ends itself does; stamps:
+    False leaves the command's start out of the log (no command_t0)."""
 
     def __init__(self, config: str, returns: str = "log", fail_at: int | None = None,
-                 marker: str | None = None, exit_code: int | None = None) -> None:
+                 marker: str | None = None, exit_code: int | None = None,
+                 stamps: bool = True) -> None:
         self.experiment = build_experiment(load_config(config))
         self.folder = Path(config).parent
         self.returns, self.fail_at, self.marker = returns, fail_at, marker
         self.exit_code = exit_code
+        self.stamps = stamps
         self.starts: list[np.ndarray] = []
 
     def start(self, q0: np.ndarray, v0: np.ndarray) -> None:
@@ -47,6 +51,8 @@ class SimRobot:
         trial = ex.runner.run(i, u_ff)
         log = record(trial, command.joint_names, rate_hz=500.0, lead_in=0.2, seed=i,
                      delay_samples=0, noise_std=1e-6)
+        if not self.stamps:
+            log = dataclasses.replace(log, command_t0=None)
         if self.returns == "path":
             return write_log(self.folder / f"robot_trial_{i}.csv", log)
         if self.returns == "dict":
