@@ -16,6 +16,7 @@ A session folder has the format of a run folder (config.yaml, summary.json, tria
                                    the measured file (name, sha256), its alignment and
                                    start-state error; the pending command
     DIR/cache/norm_optimal_*.npz   the frozen linearization of `linearize: prediction`
+                                   predicted from the first command, a --seed one too
                                    (`linearization_cache.py`; safe to delete)
 
 Trials recorded from logs go through the same learner as simulated ones: the measured log
@@ -40,6 +41,7 @@ import logging
 import os
 import re
 import shutil
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Self
@@ -66,7 +68,7 @@ from ilc_pin.session.state import (
     read_state,
     sha256_bytes,
 )
-from ilc_pin.sim.channel import robot_gains
+from ilc_pin.sim.channel import Channel, robot_gains
 from ilc_pin.store import results
 from ilc_pin.store.linearization_cache import LinearizationCache
 from ilc_pin.store.lock import folder_lock
@@ -102,6 +104,9 @@ class StepResult:
     refused_start: str | None = None
     source: str | None = None
     unchanged: bool = False
+    from_motion: bool = False
+    best_from_motion: bool = False
+    hint: str | None = None
 
     @property
     def refused(self) -> bool:
@@ -113,24 +118,30 @@ class StepResult:
         out: list[str] = []
         if self.trial is not None:
             best = ("" if self.best_trial is None else
-                    f"; best J = {_fmt(self.best_J)} (trial {self.best_trial})")
+                    f"; best J = {_fmt(self.best_J)}{_mark(self.best_from_motion)} "
+                    f"(trial {self.best_trial})")
             out.append(f"trial {self.trial.index} ({self.measured}): J = {_fmt(self.trial.J)} "
-                       f"rad^2{best}")
+                       f"rad^2{_mark(self.from_motion)}{best}")
             if self.alignment:
                 out.append("alignment: " + _alignment_text(self.alignment))
         out += [f"warning: {w}" for w in self.warnings]
+        if self.hint is not None:
+            out.append(f"note: {self.hint}")
         if self.refused_start is not None:
             out.append(f"safety: REFUSED, nothing recorded: {self.refused_start}")
             return out
         if self.trial is not None:
+            reason = self.stop_reason
+            if reason is not None and self.from_motion and reason != "diverged":
+                reason += f" (on J{MARK})"
             if self.stop_reason is None:
                 out.append("stop rule: keep learning")
             elif self.command is None and self.verdict is None:
-                out.append(f"stop rule: {self.stop_reason}: no new command written"
+                out.append(f"stop rule: {reason}: no new command written"
                            + (" (--force-next writes one)" if self.stop_reason != "diverged"
                               else ""))
             else:
-                out.append(f"stop rule: {self.stop_reason}; a next command was asked for")
+                out.append(f"stop rule: {reason}; a next command was asked for")
         if self.verdict is not None:
             out.append(self.verdict.line())
         elif self.trial is not None:
@@ -144,6 +155,42 @@ class StepResult:
             out.append(f"the command for trial {self.iteration} is pending: "
                        f"{self.directory / 'command.npz'}; play it and record the trial")
         return out
+
+
+#: The mark on every J relative to a start found from the motion (`Alignment.start_from_motion`).
+MARK = " relative to a start found from the motion"
+#: Said once per session, at the first trial so marked.
+START_HINT = (
+    "J is relative to a start found from the motion: the log does not say when the command "
+    "started, so the trial was read where its motion matches the learner's prediction best, "
+    "which hides any lag of the arm or the logger (J can be optimistic; the arm's own J may "
+    "be larger). To get the arm's J, give the command's start: command stamps in the log "
+    "(CSV: a first line '# command_t0: <log time [s]>'; NPZ: an array command_t0; a bag: a "
+    "/ilc_pin/command_start message), or measurement.start: <the command's start on the "
+    "log's clock [s]> (0 when the log's stamps are the trial's own clock), and the logger's "
+    "lag behind the arm from the robot's documentation as measurement.latency [s] (see "
+    "docs/guide/measurement-timing.md)")
+DELAY_HINT = (
+    "J is relative to a start found from the motion: measurement.compensate_delay reads the "
+    "log at the delay estimated from the motion, which hides any lag of the arm. If the "
+    "delay is the logger's alone, give it as measurement.latency [s] (from the robot's "
+    "documentation) instead (see docs/guide/measurement-timing.md)")
+
+LATENCY_HINT = (
+    "the log lags the command by {delay:.3g} ms in trial {index} (estimated against the "
+    "learner's prediction of the trial, so it includes what the model gets wrong of the "
+    "arm's own lag); J is read at the log's stamps, so a lag of the logger behind the arm "
+    "stays in J and, once learned, hides there (the arm leads by it). Give the logger's lag "
+    "from the robot's documentation as measurement.latency [s] (0 if it has none; either "
+    "silences this note; see docs/guide/measurement-timing.md)")
+
+
+def _mark(from_motion: bool) -> str:
+    return f" ({MARK.strip()})" if from_motion else ""
+
+
+def _sets(overrides: Any) -> str:
+    return " ".join(overrides) if overrides else "(none)"
 
 
 def _fmt(x: float | None) -> str:
@@ -161,10 +208,13 @@ def _alignment_text(a: dict[str, Any]) -> str:
     known = {"start", "method", "delay", "delay_compensated", "log_rate_hz", "velocity"}
     if not known <= set(a):
         return ", ".join(f"{k} = {_short(v)}" for k, v in a.items())
+    delay = ("delay included in the start found" if a.get("delay_identified") is False else
+             f"delay {1e3 * float(a['delay']):.2f} ms "
+             f"({'compensated' if a['delay_compensated'] else 'not compensated'})")
     text = (f"trial starts at log time {_short(float(a['start']))} s ({a['method']}), "
-            f"delay {1e3 * float(a['delay']):.2f} ms "
-            f"({'compensated' if a['delay_compensated'] else 'not compensated'}), "
-            f"log {float(a['log_rate_hz']):.1f} Hz, velocity {a['velocity']}")
+            f"{delay}, log {float(a['log_rate_hz']):.1f} Hz, velocity {a['velocity']}")
+    if a.get("latency"):
+        text += f", latency {1e3 * float(a['latency']):.3g} ms taken out"
     if a.get("residual_rms") is not None:
         text += f", RMS from q_ref {1e3 * float(a['residual_rms']):.3g} mrad"
     return text
@@ -306,24 +356,58 @@ def recover(directory: Path) -> None:
 # ---- the session ----------------------------------------------------------------------
 
 class Session:
-    """A learning session in folder `directory` for one config (a path or a `Config`)."""
+    """A learning session in folder `directory` for one config (a path or a `Config`).
 
-    def __init__(self, config: str | Path | Config, directory: str | Path) -> None:
-        self.config = config if isinstance(config, Config) else load_config(config)
+    overrides: `PATH=VALUE` strings set in a config file's values (`ilc-pin step --set`,
+    as `run --set`), recorded in the session's config.yaml (`overrides`); every later step
+    must give the same ones (a step with others is refused, as a changed config is)."""
+
+    def __init__(self, config: str | Path | Config, directory: str | Path,
+                 overrides: Sequence[str] = ()) -> None:
+        if isinstance(config, Config) and overrides:
+            raise SessionError("overrides apply to a config file; set the values in the "
+                               "Config itself (or give its path)")
+        self.config = config if isinstance(config, Config) else load_config(config, overrides)
         self.dir = Path(directory)
-        self.cache = LinearizationCache(self.dir)
-        self.experiment: Experiment = build_experiment(self.config, self.cache)
-        ex = self.experiment
         if self.config.output.type != "joint":
             raise SessionError("'output.type': a learning session needs a joint-space output "
                                "(the command carries joint references); task-space outputs "
                                "are learned in simulation with `ilc-pin run`")
+        self.cache = LinearizationCache(self.dir)
+        self._build(self._seeded_u_ff())
+
+    def _build(self, u_ff0: np.ndarray | None) -> None:
+        """The experiment (its loop starting from, and its frozen linearizations predicted
+        from, u_ff0: a seeded first command; None: the config's initial_u_ff or zero)."""
+        self.experiment: Experiment = build_experiment(self.config, self.cache, u_ff0)
+        ex = self.experiment
         self.loop = ex.loop
         self.gate = SafetyGate(ex)
         self.measured = MeasuredTrials.from_experiment(ex)
         self.resolved = self.config.resolved()
         self.nv = ex.robot.nv
         self.names = ex.robot.joint_names
+
+    def _seeded_u_ff(self) -> np.ndarray | None:
+        """The learned signal of command 0 of a session started with --seed (what the robot
+        played first), None for any other folder. Read as `_state` reads (regular files,
+        no links, the hash recorded); a damaged folder gives None here and its error
+        from `_state`."""
+        if not os.path.lexists(self.dir / SESSION_FILE):
+            return None
+        try:
+            first = read_state(self.dir)["commands"][0]
+            if not str(first.get("source", "")).startswith("seeded from"):
+                return None
+            data = read_regular(self.dir / "commands" / "command_0000.npz", "")
+            if first.get("sha256") not in (None, sha256_bytes(data)):
+                return None
+            with np.load(io.BytesIO(data)) as z:
+                channel = Channel.from_config(self.config.channel)
+                return channel.learned(np.array(z["command"], float), z["q_ref"])
+        except (SessionError, OSError, ValueError, KeyError, IndexError, TypeError,
+                AttributeError):
+            return None
 
     # ---- state on disk -----------------------------------------------------------------
     def _state(self) -> dict[str, Any] | None:
@@ -347,10 +431,15 @@ class Session:
         if stored != self.resolved:
             diff = sorted(k for k in set(stored) | set(self.resolved)
                           if stored.get(k) != self.resolved.get(k))
+            sets = ""
+            if stored.get("overrides") != self.resolved.get("overrides"):
+                sets = (f" (it was started with --set {_sets(stored.get('overrides'))}, this "
+                        f"step gives --set {_sets(self.resolved.get('overrides'))}: give the "
+                        "same --set values at every step)")
             raise SessionError(
                 f"{self.dir} is a session of another config (config.yaml differs in "
-                f"{', '.join(diff)}); continue it with the config it was started with, or "
-                "start a new session in another folder")
+                f"{', '.join(diff)}){sets}; continue it with the config it was started "
+                "with, or start a new session in another folder")
         check_commands(self.dir, state, (self.config.time.N, self.nv))
         return state
 
@@ -435,11 +524,16 @@ class Session:
             extra += [self.dir / (name + ".npz"), self.dir / (name + ".csv")]
         return extra, sha256_bytes(data)
 
-    def _summary(self, trials: list[Trial], reason: str) -> dict[str, Any]:
+    def _summary(self, trials: list[Trial], reason: str,
+                 state: dict[str, Any] | None = None) -> dict[str, Any]:
+        """summary.json; J_relative_to: per trial "motion" (its J is relative to a start
+        found from the motion) or "stamps"."""
         if not trials:
             return {"iterations": 0, "J": [], "stop_reason": reason, "converged": False,
-                    "best_J": None, "best_trial": None, "phases": [], "session": True}
-        return self.loop.summary(trials, reason) | {"session": True}
+                    "best_J": None, "best_trial": None, "phases": [], "session": True,
+                    "J_relative_to": []}
+        return self.loop.summary(trials, reason) | {
+            "session": True, "J_relative_to": relative_to(state)}
 
     # ---- seeding -------------------------------------------------------------------------
     def seed_u_ff(self, run_dir: str | Path) -> np.ndarray:
@@ -522,6 +616,11 @@ class Session:
         res = StepResult(self.dir, verdict=verdict, iteration=0, source=source)
         if u is None:
             return res
+        if seed is not None:  # the frozen model is predicted from the command played
+            played = self.experiment.channel.learned(
+                self.experiment.channel.command(u, self.measured.q_ref), self.measured.q_ref)
+            self.cache.pending = {}
+            self._build(played)
         config = dump_yaml(self.resolved).encode()
         with _Transaction(self.dir) as tx:
             tx.write_bytes("config.yaml", config)
@@ -584,8 +683,9 @@ class Session:
         trials = self._trials(state)
         u_ff = self._u_of_command(pending)
         phase = state["commands"][pending]["phase"]
-        before = trials[-1] if trials else None
-        q_pred = self.gate.predict(u_ff, before, before.u_ff if before else None)[1]
+        # the learner's own prediction of this trial, not one anchored on the last measured
+        # trial (whose start or delay, found from the motion, would be found again)
+        q_pred = self.gate.predict(u_ff)[1]
         trial, alignment = self.measured.trial(pending, u_ff, log_, phase,
                                                getattr(log_, "command_t0", None), q_pred)
         align_dict = alignment.to_dict() if hasattr(alignment, "to_dict") else dict(alignment)
@@ -606,6 +706,7 @@ class Session:
                               "file": str(measured) if isinstance(measured, (str, Path))
                               else None},
                  "alignment": align_dict,
+                 "J_relative_to": "motion" if align_dict.get("start_from_motion") else "stamps",
                  "start_error": {"rad": err, "joint": self.names[j]}}
         copy = None
         if isinstance(measured, (str, Path)):
@@ -626,8 +727,12 @@ class Session:
         res = StepResult(self.dir, last if recorded else None,
                          recorded[2] if recorded else None,
                          results.finite_or_none(trials[best_i].J), best_i, reason)
+        marks = relative_to(state)
+        res.best_from_motion = marks[best_i] == "motion"
         if recorded:
             res.alignment, res.warnings = recorded[3], recorded[4]
+            res.from_motion = marks[-1] == "motion"
+            res.hint, state = self._hint(state, last, res.alignment or {}, res.from_motion)
         u_next = phase = None
         if reason is None or forced:
             if reason == "diverged" and not np.isfinite(last.J):
@@ -672,7 +777,7 @@ class Session:
             state = dict(state, commands=commands,
                          pending=iteration if u_next is not None else None, stop_reason=stop)
             results.write_json(tx.path("summary.json"),
-                               self._summary(trials, stop or "running"))
+                               self._summary(trials, stop or "running", state))
             results.write_json(tx.path(SESSION_FILE), state)
             self._stage_cache(tx)
             tx.commit()
@@ -692,11 +797,33 @@ class Session:
         return dict(state, format=FORMAT, config_sha256=sha256_bytes(config),
                     commands=commands)
 
+    def _hint(self, state: dict[str, Any], trial: Trial, a: dict[str, Any],
+              from_motion: bool) -> tuple[str | None, dict[str, Any]]:
+        """(the note to print once per session for this trial or None, the state that
+        remembers it was given)."""
+        if from_motion:
+            text = DELAY_HINT if a.get("method") != "cross_correlation" else START_HINT
+        elif (self.config.measurement.latency is None and a.get("delay") is not None
+              and abs(float(a["delay"])) > self.config.time.dt):
+            text = LATENCY_HINT.format(delay=1e3 * float(a["delay"]), index=trial.index)
+        else:
+            return None, state
+        key = "latency_hint_given" if text.startswith("the log lags") else "start_hint_given"
+        if state.get(key):
+            return None, state
+        return text, dict(state, **{key: True})
+
     def _stage_cache(self, tx: _Transaction) -> None:
         """The frozen linearizations computed (not read) when this session was opened."""
         for rel, data in self.cache.pending.items():
             tx.write_bytes(rel, data)
         self.cache.pending = {}
+
+
+def relative_to(state: dict[str, Any] | None) -> list[str]:
+    """Per recorded trial of a session state: "motion" when its J is relative to a start
+    found from the motion, else "stamps"."""
+    return [entry.get("J_relative_to", "stamps") for entry in (state or {}).get("trials", [])]
 
 
 def load_session(directory: str | Path) -> dict[str, Any]:
