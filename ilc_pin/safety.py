@@ -161,29 +161,31 @@ class SafetyGate:
                               float("nan"), "")]
         out += self._exceed("position", np.maximum(q - self.q_max, self.q_min - q), q,
                             np.where(q > self.q_max, self.q_max, self.q_min), self.t)
-        out += self._exceed("velocity", np.abs(v) - self.v_max, v, self.v_max, self.t)
-        out += self._exceed("effort", np.abs(tau) - self.effort_max, tau, self.effort_max,
-                            self.t[:-1])
+        out += self._exceed("velocity", np.abs(v) - self.v_max, v,
+                            np.copysign(self.v_max, v), self.t)
+        out += self._exceed("effort", np.abs(tau) - self.effort_max, tau,
+                            np.copysign(self.effort_max, tau), self.t[:-1])
         if u_last is not None:
             d = u_ff - u_last
-            out += self._exceed("change", np.abs(d) - self.max_delta, d, self.max_delta,
-                                self.t[:-1], self.unit)
+            out += self._exceed("change", np.abs(d) - self.max_delta, d,
+                                np.copysign(self.max_delta, d), self.t[:-1], self.unit)
         if self.rate_limit is not None:
             rate = np.diff(self.channel.command(u_ff, self.q_ref), axis=0) / self.dt
             out += self._exceed("rate", np.abs(rate) - self.rate_limit, rate,
-                                self.rate_limit, self.t[1:-1], f"{self.unit}/s")
+                                np.copysign(self.rate_limit, rate), self.t[1:-1],
+                                f"{self.unit}/s")
         return out
 
-    def _exceed(self, kind: str, excess: np.ndarray, value: np.ndarray, limit: Any,
+    def _exceed(self, kind: str, excess: np.ndarray, value: np.ndarray, limit: np.ndarray,
                 t: np.ndarray, unit: str | None = None) -> list[Violation]:
-        """One Violation per joint whose excess is > 0 somewhere: at its largest excess."""
-        limit = np.broadcast_to(np.asarray(limit, float), value.shape)
+        """One Violation per joint whose excess is > 0 somewhere: at its largest excess.
+        excess, value, limit: shape (samples, nv), limit the bound broken at each sample
+        (signed like the value for a symmetric bound |value| <= limit)."""
         out = []
         for j in np.flatnonzero((excess > 0).any(axis=0)):
             k = int(np.argmax(excess[:, j]))
             out.append(Violation(kind, self.names[j], k, float(t[k]), float(value[k, j]),
-                                 float(np.copysign(limit[k, j], value[k, j])),
-                                 unit or UNITS[kind]))
+                                 float(limit[k, j]), unit or UNITS[kind]))
         return out
 
     def gate(self, u_ff: np.ndarray, last: Trial | None = None,
@@ -248,3 +250,10 @@ def start_error(trial: Trial, q0: np.ndarray) -> tuple[float, int]:
     d = np.abs(np.asarray(trial.q[0], float) - q0)
     j = int(np.argmax(d))
     return float(d[j]), j
+
+
+def start_check(trial: Trial, q0: np.ndarray, tolerance: float) -> tuple[float, int, bool]:
+    """(start error [rad], its joint index, whether it is within `tolerance` [rad]) of a
+    measured trial: ILC assumes every trial starts at q0 (config `safety.start_tolerance`)."""
+    err, j = start_error(trial, q0)
+    return err, j, err <= tolerance

@@ -54,7 +54,7 @@ from .errors import IlcError, LinearizationError, ResultsError
 from .experiment import Experiment, build_experiment
 from .linearization_cache import LinearizationCache
 from .lock import folder_lock
-from .safety import SafetyGate, Verdict, start_error
+from .safety import SafetyGate, Verdict, start_check
 from .source import MeasuredTrials
 from .trial import Trial
 
@@ -489,13 +489,13 @@ class Session:
         trial, alignment = self.measured.trial(pending, u_ff, log_, phase,
                                                getattr(log_, "command_t0", None), q_pred)
         align_dict = alignment.to_dict() if hasattr(alignment, "to_dict") else dict(alignment)
-        err, j = start_error(trial, self.experiment.runner.q0)
-        warnings = []
         s = self.config.safety
+        err, j, within = start_check(trial, self.experiment.runner.q0, s.start_tolerance)
+        warnings = []
         start_text = (f"the measured trial starts {err:.4g} rad from q0 at joint "
                       f"{self.names[j]} (tolerance {s.start_tolerance:g} rad); ILC assumes "
                       "the same start every trial: home the robot to q0 (command.npz) first")
-        if err > s.start_tolerance:
+        if not within:
             if s.start_strict:
                 return StepResult(self.dir, trial, name, alignment=align_dict,
                                   refused_start=start_text)
