@@ -17,6 +17,7 @@ import pinocchio as pin
 import pytest
 
 from ilc_pin.config import parse_config
+from ilc_pin.errors import ConfigError
 from ilc_pin.experiment import Experiment, build_experiment
 from ilc_pin.safety import HARD, SafetyGate, Verdict, Violation, start_check, start_error
 from ilc_pin.trial import Trial
@@ -42,19 +43,21 @@ POSITION = dict(BASE, feedback={"type": "none"},
 #: In-plane gravity that the robot compensates itself (Franka-style torque channel).
 GRAVITY = dict(BASE, robot={"source": "planar_2link", "gravity": [0.0, -9.81, 0.0]},
                channel={"type": "torque", "robot_compensates": ["gravity"]})
+#: The same in-plane gravity, known to the learner's model (the command includes it).
+GRAVITY_KNOWN = dict(BASE, robot={"source": "planar_2link", "gravity": [0.0, -9.81, 0.0]})
 #: An ideal second-order servo: the learner's model is kinematic (no robot).
 KINEMATIC = dict(POSITION, channel={"type": "position", "servo": {
     "type": "second_order", "bandwidth_hz": 5.0, "damping": 0.7}})
 
+CONFIGS = {"base": BASE, "position": POSITION, "gravity": GRAVITY,
+           "gravity_known": GRAVITY_KNOWN, "kinematic": KINEMATIC}
 _built: dict[str, Experiment] = {}
 
 
 def experiment(name: str = "base") -> Experiment:
     """The experiment of one of the configs above, built once per test session."""
     if name not in _built:
-        data = {"base": BASE, "position": POSITION, "gravity": GRAVITY,
-                "kinematic": KINEMATIC}[name]
-        _built[name] = build_experiment(parse_config(data))
+        _built[name] = build_experiment(parse_config(CONFIGS[name]))
     return _built[name]
 
 
@@ -62,8 +65,7 @@ def gate(name: str = "base", **safety: Any) -> SafetyGate:
     """A SafetyGate of experiment `name` with config section `safety` set to `safety`
     (the section configures nothing but the gate, so the experiment is reused)."""
     ex = experiment(name)
-    data = {"base": BASE, "position": POSITION, "gravity": GRAVITY, "kinematic": KINEMATIC}
-    cfg = parse_config(dict(data[name], safety=safety))
+    cfg = parse_config(dict(CONFIGS[name], safety=safety))
     return SafetyGate(dataclasses.replace(ex, config=cfg))
 
 
@@ -137,6 +139,13 @@ def test_the_position_margin_shrinks_both_position_limits():
     assert gate(q_min=[-10.0, low - margin], position_margin=margin).check(zeros()) == []
     assert only(gate(q_min=[-10.0, low - margin + EPS],
                      position_margin=margin).check(zeros())).joint == "joint2"
+
+
+@pytest.mark.parametrize("field", ["q_min", "q_max", "v_max", "effort_max", "max_delta",
+                                   "rate_limit"])
+def test_a_per_joint_limit_of_the_wrong_length_names_its_field(field):
+    with pytest.raises(ConfigError, match=rf"^'safety\.{field}': expected 2 values, got 3"):
+        gate(**{field: [1.0, 2.0, 3.0]})
 
 
 def test_the_default_position_limits_are_the_urdf_limits():
@@ -226,6 +235,20 @@ def test_the_effort_adds_the_gravity_the_robot_compensates_itself():
     assert not gate().add_gravity  # no gravity at all: nothing to add
 
 
+def test_the_effort_adds_no_gravity_the_learners_model_already_has():
+    g = gate("gravity_known")
+    assert not g.add_gravity
+    new, _, _, tau = g.predict(push())
+    np.testing.assert_array_equal(tau, new.u)
+
+
+def test_an_effort_on_the_last_input_sample_is_found_at_its_time():
+    u_ff = zeros()
+    u_ff[N - 1, 0] = 900.0
+    w = only(gate(effort_max=[800.0, 1e4]).check(u_ff))
+    assert (w.kind, w.sample, w.time) == ("effort", N - 1, (N - 1) * DT)
+
+
 def test_the_effort_of_a_kinematic_model_is_the_inverse_dynamics_of_its_motion():
     """Ideal servo (no robot in the learner's model): tau_k = M(q_k) a_k + n(q_k, v_k),
     a_k = (v_{k+1} - v_k) / dT, from the arm's own model (damping included)."""
@@ -259,6 +282,13 @@ def test_a_change_of_max_delta_passes_just_less_passes_and_just_more_is_refused(
     assert w.time == 5 * DT
 
 
+def test_a_change_on_the_last_input_sample_is_found_at_its_time():
+    u_ff = zeros()
+    u_ff[N - 1, 1] = 1.0
+    w = only(gate(max_delta=0.5).check(u_ff, None, zeros()))
+    assert (w.kind, w.joint, w.sample, w.time) == ("change", "joint2", N - 1, (N - 1) * DT)
+
+
 def test_a_change_is_checked_only_against_a_last_command():
     assert gate(max_delta=0.5).check(push()) == []
     found = gate(max_delta=0.5).check(push(), None, zeros())
@@ -285,6 +315,7 @@ def test_clip_limits_the_change_to_max_delta_and_says_where():
     d[2:5, 0] = 0.75
     d[7, 1] = -0.625
     d[9, 1] = 0.25
+    d[10, 0] = -0.5  # at the limit: kept, and not counted as clipped
     g = gate(max_delta=0.5)
     u, verdict = g.gate(u_last + d, None, u_last, clip=True)
     assert verdict.ok and verdict.scale == 1.0
@@ -296,7 +327,7 @@ def test_clip_limits_the_change_to_max_delta_and_says_where():
 
 def test_without_clip_a_change_beyond_max_delta_is_refused_and_nothing_returned():
     u, verdict = gate(max_delta=0.5).gate(np.full((N, 2), 0.75), None, zeros())
-    assert u is None and not verdict.ok and verdict.clipped == [] and verdict.scale == 1.0
+    assert u is None and verdict.ok is False and verdict.clipped == [] and verdict.scale == 1.0
     assert [v.kind for v in verdict.violations] == ["change", "change"]
 
 
@@ -374,6 +405,11 @@ def test_clip_limits_the_rate_of_the_position_command_not_of_the_offset():
     command = g.q_ref[:N] + u
     assert np.abs(np.diff(command[:, 0])).max() <= 1.0 * DT * (1 + 1e-12)
     assert np.abs(u[:, 0]).max() > 0 and np.array_equal(u[:, 1], np.zeros(N))
+
+
+def test_a_rate_is_reported_with_the_other_limits_broken():
+    found = gate(rate_limit=1.0 / DT, v_max=0.5).check(ramp(2.0))
+    assert [v.kind for v in found] == ["velocity", "velocity", "rate"]
 
 
 # ---- the prediction, corrected by the last measured trial --------------------------------
@@ -546,7 +582,7 @@ def test_clip_refuses_when_even_the_last_command_breaks_a_limit():
     v0 = np.abs(g.predict(zeros())[2]).max()
     g = gate(v_max=float(v0) - 1e-6, max_delta=0.5)
     u, verdict = g.gate(np.full((N, 2), 0.75), None, zeros(), clip=True)
-    assert u is None and not verdict.ok and verdict.scale == 0.0
+    assert u is None and verdict.ok is False and verdict.scale == 0.0
     assert {v.kind for v in verdict.violations} == {"velocity"}  # the base's, hard only
     assert verdict.clipped[0].startswith("change of joint joint1 clipped")
 
@@ -565,14 +601,100 @@ def test_a_safe_command_is_written_unchanged_with_or_without_clip():
         assert verdict.line() == "safety: ok (predicted trial within every limit)"
 
 
-def test_clipped_rate_and_change_do_not_scale_the_update():
-    """After clipping, what is left of the change and rate limits does not count: only
-    position, velocity, effort and the prediction scale the update (dT = 0.01 s makes a
-    clipped rate differ from the limit in the last bit)."""
-    assert set(HARD) == {"prediction", "position", "velocity", "effort"}
-    u, verdict = gate(max_delta=0.3, rate_limit=20.0).gate(ramp(0.35), None, zeros(),
-                                                            clip=True)
+def test_what_rounding_leaves_of_a_clipped_rate_does_not_scale_the_update():
+    """A rate limit that is no binary fraction: the limited command's steps differ from
+    rate_limit dT in the last bit, so its re-check still flags a rate a hair over the limit;
+    only position, velocity, effort and the prediction may scale the update."""
+    g = gate(rate_limit=10.0 / 3.0)
+    u, verdict = g.gate(ramp(2.0), clip=True)
+    left = g.check(u)
+    assert {v.kind for v in left} == {"rate"}
+    assert max(v.value - v.limit for v in left) < 1e-12
     assert verdict.ok and verdict.scale == 1.0
+    assert set(HARD) == {"prediction", "position", "velocity", "effort"}
+
+
+def test_a_rate_clip_keeps_the_last_command_as_the_base_of_the_update():
+    """The rate is limited on the whole command u_last + change, and the change kept is
+    what is left of it after the limit."""
+    u_last = np.tile([1.0, 0.0], (N, 1))
+    u, verdict = gate(rate_limit=1.0 / DT).gate(u_last + ramp(2.0), None, u_last, clip=True)
+    assert verdict.ok and verdict.scale == 1.0
+    np.testing.assert_array_equal(u, u_last + ramp(1.0))
+
+
+def the_peak_speed(g: SafetyGate, u_ff: np.ndarray, j: int | None = None) -> float:
+    """The largest predicted |q_dot| [rad/s] (of joint j, or of any joint)."""
+    v = g.predict(u_ff)[2]
+    return float(np.abs(v if j is None else v[:, j]).max())
+
+
+#: Limits far from this arm's motion but speed (and max_delta, the change per trial).
+WIDE = {"q_min": [-100.0, -100.0], "q_max": [100.0, 100.0], "effort_max": 1e5,
+        "max_delta": 1e5}
+
+
+@pytest.mark.parametrize("s", [0.5, 1.0 / 64])
+def test_clip_scales_down_to_exactly_the_first_safe_power_of_a_half(s):
+    """A speed limit between the predictions of s u_ff and 2 s u_ff: the update is scaled
+    by s, the smallest factor tried is 1/64."""
+    u_ff = 8.0 * push()
+    g = gate()
+    low, high = the_peak_speed(g, s * u_ff, 0), the_peak_speed(g, 2 * s * u_ff, 0)
+    assert low < high
+    u, verdict = gate(v_max=[(low + high) / 2, 1e3], **WIDE).gate(u_ff, None, zeros(),
+                                                                   clip=True)
+    assert verdict.ok and verdict.scale == s
+    np.testing.assert_array_equal(u, s * u_ff)
+
+
+def test_clip_drops_an_update_rather_than_scale_it_below_a_sixty_fourth():
+    """Safe at 1/128 of the update, unsafe at 1/64: the update is dropped (the last
+    command is written again), not scaled further."""
+    u_ff = 8.0 * push()
+    g = gate()
+    low, high = the_peak_speed(g, u_ff / 128, 0), the_peak_speed(g, u_ff / 64, 0)
+    assert the_peak_speed(g, zeros(), 0) < low < high
+    u, verdict = gate(v_max=[(low + high) / 2, 1e3], **WIDE).gate(u_ff, None, zeros(),
+                                                                   clip=True)
+    assert verdict.ok and verdict.scale == 0.0
+    np.testing.assert_array_equal(u, zeros())
+
+
+def test_the_gate_refuses_a_command_only_the_corrected_prediction_shows_unsafe():
+    """The last trial was measured faster than the model predicted it: a command the model
+    alone finds safe is refused (without clip) or scaled (with clip), by the prediction
+    corrected by that trial."""
+    g = gate()
+    last = measured(g, zeros())
+    u_ff = push()
+    alone = the_peak_speed(g, u_ff)
+    corrected = float(np.abs(g.predict(u_ff, last, zeros())[2]).max())
+    base = float(np.abs(last.v).max())
+    assert max(alone, base) < corrected
+    limit = gate(v_max=(max(alone, base) + corrected) / 2, max_delta=1e5)
+    assert limit.check(u_ff) == []
+    u, verdict = limit.gate(u_ff, last, zeros())
+    assert u is None and verdict.ok is False
+    assert {v.kind for v in verdict.violations} == {"velocity"}
+    u, verdict = limit.gate(u_ff, last, zeros(), clip=True)
+    assert verdict.ok and 0 < verdict.scale < 1
+    assert [v for v in limit.check(u, last, zeros()) if v.kind in HARD] == []
+
+
+def test_clip_refuses_when_the_last_measured_trial_itself_breaks_a_limit():
+    """The model alone finds the last command safe; the trial measured with it was not."""
+    g = gate()
+    u_last = push()
+    last = measured(g, u_last)
+    alone = the_peak_speed(g, u_last)
+    measured_peak = float(np.abs(last.v).max())
+    assert alone < measured_peak
+    limit = gate(v_max=(alone + measured_peak) / 2, max_delta=1e5)
+    u, verdict = limit.gate(2.0 * u_last, last, u_last, clip=True)
+    assert u is None and verdict.ok is False and verdict.scale == 0.0
+    assert verdict.violations == [v for v in limit.check(u_last, last, u_last)
+                                  if v.kind in HARD] != []
 
 
 # ---- reporting ---------------------------------------------------------------------------
@@ -589,7 +711,9 @@ def test_a_verdict_serialises_its_violations_with_their_text():
     assert d == {"ok": False, "clipped": ["a note"], "scale": 0.25, "violations": [
         {"kind": "effort", "joint": "joint1", "sample": 3, "time": 0.046875, "value": 12.5,
          "limit": 10.0, "unit": "N m", "text": str(v)}]}
-    assert Verdict(False, [v]).line() == "safety: REFUSED, no command written: " + str(v)
+    w = dataclasses.replace(v, joint="joint2")
+    assert Verdict(False, [v, w]).line() == ("safety: REFUSED, no command written: "
+                                             f"{v}; {w}")
     assert Verdict(True, [v], ["x", "y"]).line() == "safety: clipped: x; y"
 
 
