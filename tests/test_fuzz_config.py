@@ -8,6 +8,7 @@ import contextlib
 import math
 import os
 import signal
+import tempfile
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -144,26 +145,47 @@ def test_a_mutated_yaml_text_loads_or_raises_ilc_error(tmp_path: Path, source, e
     loads_or_ilc_error(path)
 
 
-@settings(FUZZ, max_examples=max(EXAMPLES // 4, 10))
-@given(data=mutated_configs(SMALL))
-def test_run_on_a_mutated_config_exits_0_or_2_with_one_message(tmp_path: Path, capsys,
-                                                                data) -> None:
-    if isinstance(data.get("stop"), dict):  # keep each run short: at most 2 trials
-        data["stop"]["max_iterations"] = 1
-    time = data.get("time")
-    if isinstance(time, dict) and all(isinstance(time.get(k), (int, float)) and not
-                                      isinstance(time.get(k), bool) for k in ("T", "dt")):
-        if time["dt"] > 0 and math.isfinite(time["T"]) and time["T"] / time["dt"] > 400:
-            time["T"] = 400 * time["dt"]
-    path = tmp_path / "c.yaml"
-    path.write_text(dump(data))
-    with time_limit(60):
-        code = main(["run", str(path), "--out", str(tmp_path / "run")])
-    err = capsys.readouterr().err
-    assert code in (0, 2)
-    assert "Traceback" not in err
-    if code == 2:
-        assert err.startswith("error: ")
+#: The share of mutated small configs that must reach the learning loop (write trial 0):
+#: a mutation of one key often leaves a valid config, and a fuzz that never gets past the
+#: config check tests nothing of the run. 11 of the 37 derandomized examples (30 %) reach
+#: it; the floor leaves room for random examples (ILC_FUZZ_RANDOM=1: about 1 in 10 random
+#: sets of 37 falls below a fifth).
+RAN_AT_LEAST = 0.2
+
+
+def test_run_on_a_mutated_config_exits_0_or_2_with_one_message(tmp_path: Path,
+                                                                capsys) -> None:
+    """Each example runs in a fresh folder (one folder for all would refuse every run after
+    the first with "already holds N trial files")."""
+    ran: list[bool] = []
+
+    @settings(FUZZ, max_examples=max(EXAMPLES // 4, 10))
+    @given(data=mutated_configs(SMALL))
+    def one(data: dict[str, Any]) -> None:
+        if isinstance(data.get("stop"), dict):  # keep each run short: at most 2 trials
+            data["stop"]["max_iterations"] = 1
+        time = data.get("time")
+        if isinstance(time, dict) and all(isinstance(time.get(k), (int, float)) and not
+                                          isinstance(time.get(k), bool) for k in ("T", "dt")):
+            if time["dt"] > 0 and math.isfinite(time["T"]) and time["T"] / time["dt"] > 400:
+                time["T"] = 400 * time["dt"]
+        folder = Path(tempfile.mkdtemp(dir=tmp_path))
+        path = folder / "c.yaml"
+        path.write_text(dump(data))
+        capsys.readouterr()
+        with time_limit(60):
+            code = main(["run", str(path), "--out", str(folder / "run")])
+        err = capsys.readouterr().err
+        assert code in (0, 2)
+        assert "Traceback" not in err
+        if code == 2:
+            assert err.startswith("error: ")
+        ran.append((folder / "run" / "trials" / "trial_0000.npz").is_file())
+
+    one()
+    share = sum(ran) / len(ran)
+    assert share >= RAN_AT_LEAST, (f"only {sum(ran)} of {len(ran)} mutated configs reached "
+                                   "the learning loop")
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
