@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ilc_pin.errors import IlcError
+from ilc_pin.errors import IlcError, RobotError
 from ilc_pin.registry import ROBOTS_DIR
 from ilc_pin.robot import load_robot
 
@@ -94,8 +94,7 @@ def test_a_cut_or_garbled_urdf_raises_robot_error(tmp_path: Path, capfd, text: s
                                                   cut: float) -> None:
     path = tmp_path / "arm.urdf"
     path.write_bytes(text.encode()[:int(cut * len(text))] + b"\xff<")
-    try:
+    with pytest.raises(RobotError) as raised:
         load_robot(path)
-    except IlcError:
-        pass
+    assert str(raised.value).strip()
     assert capfd.readouterr().err == ""
