@@ -5,6 +5,7 @@ a hang. `ilc-pin run` on a mutated small config exits 0 or 2, never with a trace
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import os
 import signal
@@ -23,6 +24,7 @@ from ilc_pin.cli import main
 from ilc_pin.config import load_config
 from ilc_pin.errors import IlcError
 from ilc_pin.experiment import build_experiment
+from ilc_pin.sweep.spec import load_sweep
 
 SHIPPED = sorted(PAPER.glob("**/*.yaml")) + sorted(PAPER.parent.glob("*.yaml"))
 SMALL = [p for p in SHIPPED if "planar" in p.read_text() and "ur5" not in p.read_text()]
@@ -188,7 +190,39 @@ def test_run_on_a_mutated_config_exits_0_or_2_with_one_message(tmp_path: Path,
                                    "the learning loop")
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
-def test_every_shipped_config_still_loads(path: Path) -> None:
-    loads_or_ilc_error(path)
-    load_config(path)
+CONFIGS = PAPER.parent
+EVERY = sorted(p for p in CONFIGS.rglob("*.yaml") if p.parent.name != "sweeps")
+SWEEPS = sorted((CONFIGS / "sweeps").glob("*.yaml"))
+
+
+def test_the_shipped_configs_cover_every_folder_of_configs() -> None:
+    folders = {p.parent for p in EVERY + SWEEPS}
+    assert folders == {d for d in [CONFIGS, *CONFIGS.rglob("*")] if d.is_dir()}
+    assert {"robot", "noilc", "templates", "sweeps", "paper", "readings"} <= {
+        d.name for d in folders}
+
+
+@pytest.mark.parametrize("path", EVERY, ids=lambda p: str(p.relative_to(CONFIGS)))
+def test_every_shipped_config_builds(path: Path) -> None:
+    """Every config in configs/ (the templates name a robot, the Panda, in robot.source)
+    builds its experiment: any error fails, a ConfigError included."""
+    with time_limit(120):
+        build_experiment(load_config(path))
+
+
+loaded_sweep = functools.cache(load_sweep)
+MEMBERS = [(path, member) for path in SWEEPS for member in load_sweep(path).members()]
+
+
+def test_every_shipped_sweep_has_its_members() -> None:
+    for path in SWEEPS:
+        sweep = load_sweep(path)
+        assert sum(p == path for p, _ in MEMBERS) == sweep.size > 1
+
+
+@pytest.mark.slow  # 312 members; the 100 norm-optimal ones linearize (about 1 s each)
+@pytest.mark.parametrize("path,member", MEMBERS,
+                         ids=[f"{p.stem}-{m.name}" for p, m in MEMBERS])
+def test_every_member_of_every_shipped_sweep_builds(path: Path, member) -> None:
+    with time_limit(120):
+        build_experiment(loaded_sweep(path).member_config(member))
