@@ -21,6 +21,9 @@ from ilc_pin.experiment import build_experiment, build_robot
 INERTIA_SCALE = 1.2
 SERVO_SCALE = 0.8
 FRICTION = 0.5  # viscous joint friction [N m s/rad] the learner does not model
+#: How the robot logs a trial (`ilc_pin.recording.record`): 500 Hz, time-stamp jitter [s],
+#: lead-in [s], the log's lag behind the command [samples of the trial grid], noise [rad].
+LOG = dict(rate_hz=500.0, jitter=1e-4, lead_in=0.3, delay_samples=2, noise_std=1e-4)
 
 
 def link_names(robot_cfg: Any) -> list[str]:
@@ -66,7 +69,6 @@ class Robot:
             assert np.allclose(z["q0"], ex.runner.q0)
             u_ff = ex.channel.learned(z["command"], z["q_ref"])
         trial = ex.runner.run(self.trials, u_ff)
-        options = dict(rate_hz=500.0, jitter=1e-4, lead_in=0.3, delay_samples=2,
-                       noise_std=1e-4, seed=self.trials) | record_options
+        options = LOG | {"seed": self.trials} | record_options
         self.trials += 1
         return trial, record(trial, self.names, **options)
