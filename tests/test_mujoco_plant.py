@@ -22,7 +22,7 @@ from ilc_pin.mujoco_plant import MujocoSim, MujocoTrialRunner
 from ilc_pin.outputs import JointOutput
 from ilc_pin.plant import TorquePlant
 from ilc_pin.robot import InertiaOverride, Payload, load_robot
-from ilc_pin.trial import TrialRunner
+from ilc_pin.trial import Trial, TrialRunner
 
 pytest.importorskip("mujoco")
 
@@ -100,24 +100,46 @@ def free_trials(name, dt_pin, dt_mujoco, T, integrator="rk4"):
     return pinocchio, mujoco
 
 
+def l2_gap(a: Trial, b: Trial) -> float:
+    """|sqrt(J_a) - sqrt(J_b)|: by the triangle inequality of the (trapezoid-weighted) L2
+    norm that defines J it is at most ||q_a - q_b|| <= sqrt(nv) max |q_a - q_b|."""
+    return abs(np.sqrt(a.J) - np.sqrt(b.J))
+
+
 @pytest.mark.parametrize("name", ["ur5", "panda"])
 def test_a_free_trial_agrees_with_the_pinocchio_plant_to_the_integrators_accuracy(name) -> None:
-    # Both RK4 at 1 kHz: the same integrator on the same dynamics; measured 7e-15 rad
-    # (UR5, 1 s) and 1.3e-14 rad (Panda, 0.5 s, open loop before it drifts to its limits).
     T = 1.0 if name == "ur5" else 0.5
     a, b = free_trials(name, 1e-3, 1e-3, T)
-    assert np.abs(a.q - b.q).max() < 1e-12
-    # Pinocchio's RK4 at 250 Hz against MuJoCo's at 1 kHz: the 250 Hz step's error,
-    # measured 5e-9 rad (UR5) and 1.4e-7 rad (Panda).
-    a, b = free_trials(name, 4e-3, 1e-3, T)
-    assert 1e-12 < np.abs(a.q - b.q).max() < 1e-6
-    assert np.isfinite(b.J) and abs(a.J - b.J) < 1e-5 * a.J
+    # Both RK4 at 1 kHz: the same integrator on the same dynamics, so they differ by
+    # rounding only: at most one rounding of q per step, accumulated linearly over the N
+    # steps, N eps max|q| (2.2e-13 rad UR5, 2.5e-13 Panda); measured 7e-15 and 1.3e-14.
+    N = len(a.q) - 1
+    assert np.abs(a.q - b.q).max() <= N * np.finfo(float).eps * np.abs(a.q).max()
+    # Pinocchio's RK4 at h = 4 ms against MuJoCo's RK4 at h/4 and h/2 (the input held over
+    # h in both): a global error C h^4 gives the gaps C h^4 (1 - 1/256) and C h^4 (1 - 1/16),
+    # in the ratio 1.0625. The next term, O(h^5), changes it by about h w = 2.5 % (the
+    # 1 Hz motion, w = 2 pi rad/s); measured 1.0624 (UR5), 1.0639 (Panda). A first-order
+    # integrator would give 1.5.
+    a, quarter = free_trials(name, 4e-3, 1e-3, T)
+    _, half = free_trials(name, 4e-3, 2e-3, T)
+    gap, gap_half = np.abs(a.q - quarter.q).max(), np.abs(a.q - half.q).max()
+    assert gap > 1e-12  # not the same integrator step: the h^4 error is seen
+    assert gap / gap_half == pytest.approx((1 - 1 / 256) / (1 - 1 / 16), rel=0.025)
+    assert np.isfinite(quarter.J)
+    assert l2_gap(a, quarter) <= np.sqrt(a.q.shape[1]) * gap
 
 
 def test_implicitfast_is_first_order_so_it_agrees_only_to_millirad() -> None:
-    # MuJoCo's implicitfast at 1 kHz against RK4 at 250 Hz: measured 5.4e-3 rad (Panda).
-    a, b = free_trials("panda", 4e-3, 1e-3, 0.5, "implicitfast")
-    assert 1e-4 < np.abs(a.q - b.q).max() < 2e-2
+    # MuJoCo's implicitfast (semi-implicit Euler) against RK4 at 4 ms (whose own error,
+    # 1.4e-7 rad, is negligible here): a first-order global error C h halves with h.
+    # Measured 1.09e-2, 5.4e-3, 2.7e-3 rad at 2, 1, 0.5 ms (ratios 2.007, 2.003); the next
+    # term, O(h^2), changes a ratio by about h w <= 1.3 % at 2 ms.
+    gaps = []
+    for h in (2e-3, 1e-3, 0.5e-3):
+        a, b = free_trials("panda", 4e-3, h, 0.5, "implicitfast")
+        gaps.append(np.abs(a.q - b.q).max())
+    assert gaps[0] / gaps[1] == pytest.approx(2.0, rel=0.013)
+    assert gaps[1] / gaps[2] == pytest.approx(2.0, rel=0.013)
 
 
 def planar_config(**mujoco) -> dict:

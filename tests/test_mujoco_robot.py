@@ -58,7 +58,12 @@ def test_the_robot_program_logs_at_1khz_with_jitter_and_a_lead_in(ur5_command, t
     names = build_experiment(load_config(UR5)).robot.joint_names
     log = read_measured(tmp_path / "trial.csv", names)
     dt = np.diff(log.t)
-    assert abs(np.median(dt) - 1e-3) < 2e-5 and 2e-5 < dt.std() < 2e-4  # jittered stamps
+    # jittered stamps: independent N(0, sigma = 1e-4 s) on each (clipped at 4 sigma), so a
+    # step between two has std sqrt(2) sigma; over the ~2400 steps the sample std is within
+    # about 1.5 % of it (10 % is over 6 of those); the median step is the period, to its
+    # standard error 1.25 sqrt(2) sigma / sqrt(2400) = 3.6e-6 s (2e-5 is over 5 of those)
+    assert abs(np.median(dt) - 1e-3) < 2e-5
+    assert dt.std() == pytest.approx(np.sqrt(2) * 1e-4, rel=0.1)
     assert log.command_t0 == pytest.approx(0.3) and log.v is not None
     lead = log.t < log.command_t0
     q0 = np.array([0.0, -1.571, 1.571, -1.571, -1.571, 0.0])
@@ -68,15 +73,21 @@ def test_the_robot_program_logs_at_1khz_with_jitter_and_a_lead_in(ur5_command, t
 @pytest.mark.slow
 def test_a_logged_trial_is_the_trial_the_mujoco_plant_plays_in_process(ur5_command,
                                                                        tmp_path) -> None:
-    # Without noise and jitter, the program's log, aligned by `ilc-pin step`, gives the
-    # J of trial 0 of `plant.type: mujoco` with the same robot (measured: equal to 1e-4).
+    # Without noise and jitter, the program's log, aligned by `ilc-pin step`, is the trial
+    # of `plant.type: mujoco` with the same robot: the same MuJoCo model plays the same
+    # command, logged at the trial's own 1 kHz grid, so what differs is the CSV's 10
+    # significant digits: half a unit of the 10th digit, 5e-10 rad for |q| < 10 rad (plus
+    # the resampling's arithmetic, 1e-12). Measured 5.0e-10 rad; J to 1.7e-9 relative.
     play(ur5_command, tmp_path / "trial.csv", *UR5_ROBOT, "--noise", "0", "--jitter", "0")
     session = Session(UR5, ur5_command.parent)
     result = session.step(tmp_path / "trial.csv")
     in_process = build_experiment(load_config(UR5)).runner.run(0, np.zeros((2000, 6)))
     assert result.trial is not None
-    assert result.trial.J == pytest.approx(in_process.J, rel=1e-3)
-    np.testing.assert_allclose(result.trial.q, in_process.q, atol=2e-5)
+    assert np.abs(in_process.q).max() < 10.0
+    gap = np.abs(result.trial.q - in_process.q).max()
+    assert gap <= 5e-10 + 1e-12
+    # the triangle inequality of the L2 norm that defines J
+    assert abs(np.sqrt(result.trial.J) - np.sqrt(in_process.J)) <= np.sqrt(6) * gap
 
 
 @pytest.mark.slow
