@@ -19,7 +19,7 @@ from typing import Any
 import pytest
 
 from conftest import PAPER
-from ilc_pin.config import load_config
+from ilc_pin.config.sections import load_config
 from ilc_pin.reproduce import reproduce
 
 pytestmark = pytest.mark.slow  # 25 runs, about 10 s
@@ -41,7 +41,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, Any]]:
         assert f"`{cfg.name}`" in table
         found[str(cfg.name)] = {"summary": json.loads((out / str(cfg.name) / "summary.json")
                                                       .read_text()),
-                                "paper": cfg.paper.model_dump()}
+                                "paper": cfg.paper.as_dict()}
     return found
 
 

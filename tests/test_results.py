@@ -19,10 +19,10 @@ import yaml
 
 from conftest import DATA, ROOT, paper_config
 from ilc_pin.cli import main
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.errors import ConfigError, ResultsError
-from ilc_pin.results import (load_run, read_trial, remove_leftovers, trial_path, write_json,
-                             write_trial)
+from ilc_pin.store.results import (load_run, read_trial, remove_leftovers, trial_path, write_json,
+                                   write_trial)
 
 
 def env():
@@ -487,9 +487,9 @@ def test_the_budget_can_be_raised(tmp_path, write_config, capsys) -> None:
 
 @pytest.mark.parametrize("name", ["planar_joint", "planar3_task"])
 def test_the_disk_estimate_is_the_size_of_a_real_trial_file(made_run, name) -> None:
-    from ilc_pin.budget import estimate_for
-    from ilc_pin.config import load_config
-    from ilc_pin.experiment import build_robot
+    from ilc_pin.store.budget import estimate_for
+    from ilc_pin.config.sections import load_config
+    from ilc_pin.model.build import build_robot
 
     cfg = load_config(DATA / f"{name}.yaml")
     est = estimate_for(cfg, build_robot(cfg.robot))
@@ -513,3 +513,20 @@ def test_the_loop_holds_at_most_two_trials_in_memory(tmp_path) -> None:
         alive.append(sum(r() is not None for r in seen))
     build_experiment(cfg).loop.run(tmp_path, cfg.resolved(), on_trial=count)
     assert len(alive) > 5 and max(alive) <= 2, alive
+
+
+def test_resuming_a_finished_run_says_so_and_leaves_every_file_unchanged(run_dir) -> None:
+    before = {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file()}
+    config = run_dir / "config.yaml"
+    out = cli("run", str(config), "--out", str(run_dir), "--resume")
+    assert out.returncode == 0, out.stderr
+    assert f"nothing to resume: the run in {run_dir} has ended" in out.stdout
+    assert not [line for line in out.stdout.splitlines()
+                if line.startswith(("writing ", "resuming "))]
+    assert {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file()} == before
+
+
+def test_a_refused_run_prints_no_writing_line_before_its_error(run_dir) -> None:
+    out = cli("run", str(run_dir / "config.yaml"), "--out", str(run_dir))
+    assert out.returncode == 2 and "already holds" in out.stderr
+    assert not [line for line in out.stdout.splitlines() if line.startswith("writing ")]

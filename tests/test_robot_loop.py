@@ -14,9 +14,9 @@ import pytest
 import yaml
 
 from ilc_pin.cli import main
-from ilc_pin.config import load_config
+from ilc_pin.config.sections import load_config
 from ilc_pin.experiment import build_experiment
-from ilc_pin.logwriters import write_log
+from ilc_pin.io.logwriters import write_log
 from ilc_pin.trial import tracking_cost
 from robot_loop import LOG, Robot
 

@@ -16,10 +16,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ilc_pin.config import parse_config
+from ilc_pin.config.sections import parse_config
 from ilc_pin.errors import ConfigError
 from ilc_pin.experiment import Experiment, build_experiment
-from ilc_pin.safety import HARD, SafetyGate, Verdict, Violation, start_check, start_error
+from ilc_pin.session.safety import HARD, SafetyGate, Verdict, Violation, start_check, start_error
 from ilc_pin.trial import Trial
 
 DT = 2.0 ** -8
