@@ -18,6 +18,8 @@ from typing import Any, Callable, Iterator
 import pytest
 import yaml
 
+from no_skip import pytest_make_collect_report, pytest_runtest_makereport  # noqa: F401
+
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "configs" / "paper"
 DATA = Path(__file__).resolve().parent / "data"
