@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from typing import Iterator
 
 import numpy as np
 import pytest
@@ -27,12 +28,16 @@ TOL = 1e-9  # relative to the largest entry
 
 
 @pytest.fixture(scope="module", autouse=True)
-def compiled() -> None:
+def compiled() -> Iterator[None]:
+    """The compiled update on (ILC_PIN_FAST unset) for this module's tests; the variable
+    is restored afterwards."""
     if shutil.which(os.environ.get("CXX", "g++")) is None:
         pytest.skip("no C++ compiler (g++ or $CXX) on PATH: the compiled update is not "
                     "built here and the Python path is used")
-    os.environ.pop("ILC_PIN_FAST", None)
-    assert fast_linearize.available(), "the compiled norm-optimal update failed to build"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.delenv("ILC_PIN_FAST", raising=False)
+        assert fast_linearize.available(), "the compiled norm-optimal update failed to build"
+        yield
 
 
 def gains(nv: int, m: int, kp: float, kv: float) -> np.ndarray:

@@ -10,7 +10,7 @@ import yourdfpy
 
 import planar_closed_form as cf
 from ilc_pin.errors import RobotError
-from ilc_pin.model.registry import HAND_WRITTEN, LOCAL_ROBOTS
+from ilc_pin.model.registry import HAND_WRITTEN, LOCAL_ROBOTS, ROBOTS_DIR
 from ilc_pin.model.registry import known_robot_names
 from ilc_pin.model.robot import InertiaOverride, Payload, load_robot
 
@@ -172,3 +172,30 @@ def test_a_urdf_rewritten_in_place_is_checked_and_built_again(tmp_path) -> None:
     path.write_text(text.replace('<mass value="2"/>', '<mass value="-1"/>', 1))
     with pytest.raises(RobotError):
         load_robot(path)
+
+
+def test_a_urdf_check_stamp_is_keyed_by_the_checkers_own_code(tmp_path, monkeypatch) -> None:
+    """The stamp of a passed URDF check hashes urdf_check.py and check_urdf themselves (no
+    hand-bumped version): a changed checker finds no stamp and checks the file again."""
+    import hashlib
+    import inspect
+    import shutil
+
+    from ilc_pin.model import robot as robot_module
+
+    monkeypatch.setenv("ILC_PIN_CACHE", str(tmp_path / "cache"))
+    urdf = Path(shutil.copy(ROBOTS_DIR / "planar_2link.urdf", tmp_path / "arm.urdf"))
+    code = hashlib.sha256((Path(robot_module.__file__).parent / "urdf_check.py").read_bytes())
+    code.update(inspect.getsource(robot_module.check_urdf).encode())
+    assert robot_module.checker_digest() == code.hexdigest()
+    stamp = robot_module.urdf_stamp(urdf)
+    robot_module.validate_urdf(urdf)
+    assert stamp.is_file()
+    checked: list[Path] = []
+    monkeypatch.setattr(robot_module, "check_urdf", checked.append)
+    robot_module.validate_urdf(urdf)
+    assert checked == []  # the same checker trusts its stamp
+    monkeypatch.setattr(robot_module, "checker_digest", lambda: "another checker")
+    assert robot_module.urdf_stamp(urdf) != stamp
+    robot_module.validate_urdf(urdf)
+    assert checked == [urdf]

@@ -116,8 +116,19 @@ def package_dirs_for(urdf: Path) -> list[Path]:
     return dirs
 
 
-#: Bump when `check_urdf` changes what it accepts: stamps of older checks then stop counting.
-URDF_CHECK_VERSION = 3
+#: The code of the URDF check: urdf_check.py, and `check_urdf` below.
+_CHECKER = Path(__file__).with_name("urdf_check.py")
+
+
+@lru_cache(maxsize=1)
+def checker_digest() -> str:
+    """SHA-256 (hex) of the URDF check's own code: urdf_check.py and `check_urdf`, so a stamp
+    written by a check that has since changed (what it accepts) never counts."""
+    import inspect
+
+    h = hashlib.sha256(_CHECKER.read_bytes())
+    h.update(inspect.getsource(check_urdf).encode())
+    return h.hexdigest()
 
 
 @lru_cache(maxsize=1)
@@ -128,9 +139,10 @@ def _checker_version() -> str:
 
 def urdf_stamp(path: Path) -> Path:
     """Where a passed check of this URDF's exact content is remembered: a hash of the bytes,
-    the check's version and yourdfpy's version (cache_root()/urdf-valid/<sha256>)."""
+    the check's own code (`checker_digest`) and yourdfpy's version
+    (cache_root()/urdf-valid/<sha256>)."""
     h = hashlib.sha256(path.read_bytes())
-    h.update(f"\0check {URDF_CHECK_VERSION}\0yourdfpy {_checker_version()}".encode())
+    h.update(f"\0check {checker_digest()}\0yourdfpy {_checker_version()}".encode())
     return cache_root() / "urdf-valid" / h.hexdigest()
 
 
