@@ -10,8 +10,10 @@ each page it used is saved as test-artifacts/<test>-<k>.png at the repository ro
 from __future__ import annotations
 
 import copy
+import os
 import re
 import shutil
+import tempfile
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
@@ -19,6 +21,18 @@ import pytest
 import yaml
 
 from no_skip import pytest_make_collect_report, pytest_runtest_makereport  # noqa: F401
+
+#: The cache (compiled loops, URDF check stamps; `ilc_pin.cache.cache_root`) of this test
+#: session: a fresh temporary folder, so the suite never reads or writes the user's cache
+#: (a stale stamp there would skip a URDF check). Set before any test runs; subprocesses
+#: inherit it. Tests that need an empty cache of their own still set ILC_PIN_CACHE.
+SESSION_CACHE = Path(tempfile.mkdtemp(prefix="ilc_pin-test-cache-"))
+os.environ["ILC_PIN_CACHE"] = str(SESSION_CACHE)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    shutil.rmtree(SESSION_CACHE, ignore_errors=True)
+
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "configs" / "paper"
