@@ -12,8 +12,11 @@ from __future__ import annotations
 import copy
 import os
 import re
+import select
 import shutil
+import socket
 import tempfile
+import time
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
@@ -35,6 +38,34 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now, chosen by the system (bind port
+    0), so tests that start servers never collide on a fixed port."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def read_line(stream: Any, seconds: float) -> str:
+    """The next line a process writes to the pipe `stream`, within `seconds`: "" at the end
+    of its output; the test fails when no whole line comes in time. Read straight from the
+    file descriptor, byte by byte, so no buffer holds back what `communicate` reads later."""
+    fd, out = stream.fileno(), bytearray()
+    deadline = time.monotonic() + seconds
+    while not out.endswith(b"\n"):
+        left = deadline - time.monotonic()
+        if left <= 0 or not select.select([fd], [], [], left)[0]:
+            raise AssertionError(f"the process printed no whole line within {seconds} s "
+                                 f"(so far: {bytes(out)!r})")
+        chunk = os.read(fd, 1)
+        if not chunk:
+            break
+        out += chunk
+    return out.decode(errors="replace")
+
+
 PAPER = ROOT / "configs" / "paper"
 DATA = Path(__file__).resolve().parent / "data"
 ARTIFACTS = ROOT / "test-artifacts"

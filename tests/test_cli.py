@@ -11,7 +11,7 @@ import sys
 import pytest
 import yaml
 
-from conftest import PAPER, paper_config
+from conftest import PAPER, paper_config, read_line
 from ilc_pin.cli import COMMANDS, build_parser, command_in, main
 
 
@@ -140,7 +140,7 @@ def test_a_closed_stdout_does_not_stop_the_run(tmp_path) -> None:
     proc = subprocess.Popen([sys.executable, "-m", "ilc_pin", "run", str(PAPER / "ex1b_law2b.yaml"),
                              "--out", str(tmp_path / "r")], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
-    proc.stdout.readline()
+    read_line(proc.stdout, 120)
     proc.stdout.close()  # like `head -1` exiting
     assert proc.wait(timeout=120) == 0, proc.stderr.read()
     assert json.loads((tmp_path / "r" / "summary.json").read_text())["stop_reason"] == "converged"

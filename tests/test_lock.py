@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import PAPER, ROOT, paper_config
+from conftest import PAPER, ROOT, paper_config, read_line
 from ilc_pin.errors import ResultsError
 from ilc_pin.store.lock import folder_lock
 
@@ -34,7 +34,7 @@ def hold(folder: Path) -> subprocess.Popen:
     """A real second process that takes the folder's lock and keeps it."""
     proc = subprocess.Popen([sys.executable, "-c", HOLD, str(folder)], stdout=subprocess.PIPE,
                             text=True, env=env())
-    assert proc.stdout is not None and proc.stdout.readline().strip() == "locked"
+    assert proc.stdout is not None and read_line(proc.stdout, 60).strip() == "locked"
     return proc
 
 

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import DATA, ROOT, paper_config
+from conftest import DATA, ROOT, paper_config, read_line
 from ilc_pin.cli import main
 from ilc_pin.config.sections import parse_config
 from ilc_pin.errors import ConfigError, ResultsError
@@ -341,7 +341,7 @@ def terminate_after(args, prefix: str) -> tuple[subprocess.Popen, list[str], str
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout is not None
     lines = []
-    for line in proc.stdout:
+    while line := read_line(proc.stdout, 120):
         lines.append(line)
         if line.startswith(prefix):
             break

@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import process_running
+from conftest import free_port, process_running
 
 from ilc_pin import viewer
 from ilc_pin.viewer import browser
@@ -51,7 +51,7 @@ def shown(request: pytest.FixtureRequest, made_run: Any, open_page: Any,
         browser.wait_static(page)
         yield Shown(page, viewer.replay_scene(run), kind)
         return
-    live = viewer.show(run, port=7300)
+    live = viewer.show(run, port=free_port())
     try:
         page = open_page(live.url)
         browser.wait_live(page, message_count(live.scene.commands))

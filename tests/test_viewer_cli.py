@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import process_running
+from conftest import free_port, process_running, read_line
 
 from ilc_pin.cli import main
 from ilc_pin.viewer import MeshcatServer
@@ -53,7 +53,7 @@ class ViewProcess:
                                      text=True, env=env, cwd=REPO)
         self.lines: list[str] = []
         while not self.lines or not self.lines[-1].startswith("open "):
-            line = self.proc.stdout.readline()
+            line = read_line(self.proc.stdout, 60)
             assert line, f"view exited: {self.lines} {self.proc.stderr.read()}"
             self.lines.append(line.strip())
         words = self.lines[-1].split()
@@ -76,7 +76,7 @@ def planar(made_run) -> Path:
 
 
 def test_view_serves_on_127_0_0_1_only_and_ctrl_c_stops_it_and_its_server(planar) -> None:
-    view = ViewProcess(str(planar), "--port", "7400", "--iterations", "0,2")
+    view = ViewProcess(str(planar), "--port", str(free_port()), "--iterations", "0,2")
     try:
         port = int(view.url.split(":")[2].split("/")[0])
         assert view.url.startswith("http://127.0.0.1:")
@@ -92,13 +92,14 @@ def test_view_serves_on_127_0_0_1_only_and_ctrl_c_stops_it_and_its_server(planar
 
 def test_a_busy_port_moves_to_the_next_and_says_so(planar) -> None:
     with socket.socket() as busy:
-        busy.bind(("127.0.0.1", 7410))
+        busy.bind(("127.0.0.1", 0))  # a port the system picks, then taken
         busy.listen()
-        view = ViewProcess(str(planar), "--port", "7410")
+        port = busy.getsockname()[1]
+        view = ViewProcess(str(planar), "--port", str(port))
         try:
             busy_line = next(line for line in view.lines if "busy" in line)
             used = int(busy_line.rsplit(" ", 1)[1])
-            assert busy_line == f"port 7410 is busy: using port {used}" and used > 7410
+            assert busy_line == f"port {port} is busy: using port {used}" and used > port
             assert view.url == f"http://127.0.0.1:{used}/static/"
         finally:
             view.stop()
@@ -106,7 +107,7 @@ def test_a_busy_port_moves_to_the_next_and_says_so(planar) -> None:
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["SIGKILL", "SIGTERM"])
 def test_killing_the_viewer_does_not_leave_its_server_behind(planar, sig) -> None:
-    view = ViewProcess(str(planar), "--port", "7420")
+    view = ViewProcess(str(planar), "--port", str(free_port()))
     try:
         assert process_running(view.server_pid)
         view.proc.send_signal(sig)
@@ -117,8 +118,9 @@ def test_killing_the_viewer_does_not_leave_its_server_behind(planar, sig) -> Non
 
 
 def test_the_server_is_gone_after_stop_and_two_servers_take_two_ports() -> None:
-    with MeshcatServer(7430) as first, MeshcatServer(7430) as second:
-        assert 7430 <= first.port < second.port  # (7430, 7431) unless others are busy
+    port = free_port()
+    with MeshcatServer(port) as first, MeshcatServer(port) as second:
+        assert port <= first.port < second.port  # (port, port + 1) unless others are busy
         pids = first.pid, second.pid
     assert pids[0] and pids[1] and not process_running(pids[0]) and not process_running(pids[1])
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import edit_config
+from conftest import edit_config, free_port
 from ilc_pin.cli import main
 from ilc_pin.viewer import MeshcatServer
 from ilc_pin.viewer.server import ViewerError
@@ -37,7 +37,7 @@ WEBSOCKET = {"Upgrade": "websocket", "Connection": "Upgrade", "Sec-WebSocket-Ver
 
 @pytest.fixture(scope="module")
 def server():
-    with MeshcatServer(7400) as s:
+    with MeshcatServer(free_port()) as s:
         yield s
 
 
@@ -63,7 +63,8 @@ def test_the_scene_socket_opens_for_a_loopback_page_only(server) -> None:
 def test_three_viewers_started_at_once_all_start_on_their_own_ports() -> None:
     import zmq
 
-    servers = [MeshcatServer(7450) for _ in range(3)]
+    port = free_port()
+    servers = [MeshcatServer(port) for _ in range(3)]
     errors: list[BaseException] = []
 
     def start(s: MeshcatServer) -> None:
