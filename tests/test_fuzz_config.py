@@ -10,6 +10,7 @@ import math
 import os
 import signal
 import tempfile
+import time
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -36,16 +37,21 @@ FUZZ = settings(max_examples=EXAMPLES, deadline=None,
 
 @contextlib.contextmanager
 def time_limit(seconds: float) -> Iterator[None]:
-    """Fail (instead of hanging the suite) if the block runs longer than `seconds`."""
+    """Fail (instead of hanging the suite) if the block runs longer than `seconds`. The
+    alarm it replaces (pytest-timeout's per-test limit) is set again afterwards with the time
+    it had left, so both limits hold."""
     def alarm(*_: Any) -> None:
         raise TimeoutError(f"took more than {seconds} s: a hang")
     previous = signal.signal(signal.SIGALRM, alarm)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    start = time.monotonic()
+    left, _ = signal.setitimer(signal.ITIMER_REAL, seconds)
     try:
         yield
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+        if left > 0:
+            signal.setitimer(signal.ITIMER_REAL, max(left - (time.monotonic() - start), 1e-3))
 
 
 scalars = st.one_of(
@@ -109,6 +115,21 @@ def mutated_configs(draw: st.DrawFn, files: list[Path]) -> dict[str, Any]:
     return data
 
 
+@st.composite
+def perturbed_configs(draw: st.DrawFn, files: list[Path]) -> dict[str, Any]:
+    """A shipped config with one to three of its numbers scaled, zeroed or negated: odd
+    values of the right type, which mostly pass the config check and reach the run."""
+    data = yaml.safe_load(draw(st.sampled_from(files)).read_text())
+    for _ in range(draw(st.integers(1, 3))):
+        numbers = [p for p in paths(data) if type(container(data, p)[p[-1]]) in (int, float)]
+        path = draw(st.sampled_from(numbers))
+        parent, key = container(data, path), path[-1]
+        factor = draw(st.sampled_from([2.0, 0.5, -1.0, 10.0, 1e-3, 1e3, 0.0]))
+        value = parent[key] * factor
+        parent[key] = int(value) if isinstance(parent[key], int) else value
+    return data
+
+
 def dump(data: Any) -> str:
     return yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
 
@@ -147,11 +168,11 @@ def test_a_mutated_yaml_text_loads_or_raises_ilc_error(tmp_path: Path, source, e
     loads_or_ilc_error(path)
 
 
-#: The share of mutated small configs that must reach the learning loop (write trial 0):
-#: a mutation of one key often leaves a valid config, and a fuzz that never gets past the
-#: config check tests nothing of the run. 11 of the 37 derandomized examples (30 %) reach
-#: it; the floor leaves room for random examples (ILC_FUZZ_RANDOM=1: about 1 in 10 random
-#: sets of 37 falls below a fifth).
+#: The share of the examples that must reach the learning loop (write trial 0): a fuzz that
+#: never gets past the config check tests nothing of the run. Structural mutations alone
+#: reach it 9 % of the time (18 of 200 random examples); with the perturbed numbers as
+#: well, 48 % (144 of 300 random), and 12 of the 37 derandomized examples (32 %). For 37
+#: random examples (ILC_FUZZ_RANDOM=1) a fifth is about 3 standard deviations below 48 %.
 RAN_AT_LEAST = 0.2
 
 
@@ -162,15 +183,15 @@ def test_run_on_a_mutated_config_exits_0_or_2_with_one_message(tmp_path: Path,
     ran: list[bool] = []
 
     @settings(FUZZ, max_examples=max(EXAMPLES // 4, 10))
-    @given(data=mutated_configs(SMALL))
+    @given(data=st.one_of(perturbed_configs(SMALL), mutated_configs(SMALL)))
     def one(data: dict[str, Any]) -> None:
         if isinstance(data.get("stop"), dict):  # keep each run short: at most 2 trials
             data["stop"]["max_iterations"] = 1
-        time = data.get("time")
-        if isinstance(time, dict) and all(isinstance(time.get(k), (int, float)) and not
-                                          isinstance(time.get(k), bool) for k in ("T", "dt")):
-            if time["dt"] > 0 and math.isfinite(time["T"]) and time["T"] / time["dt"] > 400:
-                time["T"] = 400 * time["dt"]
+        grid = data.get("time")
+        if isinstance(grid, dict) and all(isinstance(grid.get(k), (int, float)) and not
+                                          isinstance(grid.get(k), bool) for k in ("T", "dt")):
+            if grid["dt"] > 0 and math.isfinite(grid["T"]) and grid["T"] / grid["dt"] > 400:
+                grid["T"] = 400 * grid["dt"]
         folder = Path(tempfile.mkdtemp(dir=tmp_path))
         path = folder / "c.yaml"
         path.write_text(dump(data))
