@@ -57,7 +57,37 @@ class Experiment:
 
     @property
     def resolved_config(self) -> dict[str, Any]:
-        return self.config.resolved()
+        """The config with every default filled in (`Config.resolved`) and, under `chosen`,
+        what each `auto` or unset value of it became: written to a run's config.yaml."""
+        return {**self.config.resolved(), "chosen": self.chosen()}
+
+    def chosen(self) -> dict[str, Any]:
+        """The values the experiment chose where the config says `auto` or leaves a value
+        unset: the start q0 [rad], the traced frame and axes of a task output, the PD
+        gains (a diagonal as its values, else the full matrix)."""
+        nv = len(self.runner.q0)
+        out: dict[str, Any] = {"q0": _plain(self.runner.q0)}
+        if hasattr(self.output, "frame"):
+            out["output"] = {"frame": self.output.frame,
+                             "axes": ["xyz"[a] for a in self.output.axes]}
+        K = getattr(self.feedback, "K", None)
+        if K is not None and K.shape[1] == 2 * K.shape[0]:
+            m = K.shape[0]
+            out["feedback"] = {"Kp": _matrix(K[:, :m]), "Kv": _matrix(K[:, m:])}
+        elif K is not None and K.shape == (nv, nv):
+            out["feedback"] = {"Kv": _matrix(-K)}
+        return out
+
+
+def _plain(a: np.ndarray) -> list[float]:
+    return [float(f"{x:.12g}") for x in np.asarray(a, float).ravel()]
+
+
+def _matrix(K: np.ndarray) -> list[float] | list[list[float]]:
+    """A gain as the config writes it: its diagonal when it is diagonal, else its rows."""
+    if np.array_equal(K, np.diag(np.diag(K))):
+        return _plain(np.diag(K))
+    return [_plain(row) for row in K]
 
 
 def build_output(cfg: Config, robot: Robot, theta0: np.ndarray | None = None) -> OutputMap:
@@ -121,8 +151,9 @@ def _auto_gains(cfg: Config, robot: Robot | None, output: OutputMap, q0: np.ndar
                 r: np.ndarray | None = None) -> dict[str, Any]:
     """The `auto` feedback gains of gains.py, as plain matrices (only those set to auto)."""
     fb = cfg.feedback
-    if robot is None or cfg.plant.type != "torque":
-        raise ConfigError("'feedback': auto gains need the torque plant (plant.type: torque); "
+    if robot is None or cfg.plant.type not in ("torque", "franka"):
+        raise ConfigError("'feedback': auto gains need the torque plant (plant.type: torque) "
+                          "or a Franka arm (plant.type: franka, gains from the learner's model); "
                           "give the gains as numbers for the kinematic model")
     w = gains.bandwidth(cfg.time.dt, fb.bandwidth_hz)
     if fb.type == "task_pd":
@@ -170,8 +201,8 @@ def _auto_weights(cfg: Config, learner: LearnerModel, q0: np.ndarray,
 
 #: Exact updates `linearize: prediction` learns on the learner's own model before it
 #: predicts the trial it linearizes along (config `model_updates`): the first trial's
-#: linearization alone learns slowly where the motion moves far from it (measured in the
-#: README, section "Norm-optimal ILC").
+#: linearization alone learns slowly where the motion moves far from it (measured in
+#: docs/guide/learning.md, "Where it linearises").
 MODEL_UPDATES = 2
 
 
@@ -289,12 +320,24 @@ def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray,
     return phases
 
 
+#: Most RK4 sub-steps per sample `substeps: auto` takes: beyond it a trial costs minutes
+#: per sample and the friction is not a robot's (dt lambda_max > 1000).
+MAX_SUBSTEPS = 1000
+
+
 def plant_substeps(cfg: Config, robot: Robot, q0: np.ndarray | None) -> tuple[int, str]:
     """(RK4 steps per sample, a note for the user, "" when 1) for `robot` as a plant."""
     sub = cfg.plant.substeps
     if sub != "auto":
         return int(sub), ""
     n, stiff = gains.substeps(robot, robot.neutral() if q0 is None else q0, cfg.time.dt)
+    if n > MAX_SUBSTEPS:
+        raise ConfigError(
+            f"'plant.substeps': the joint friction of '{robot.name}' is so stiff at dt = "
+            f"{cfg.time.dt:g} s (dt lambda_max = {stiff:.3g}) that the plant would take {n:.3g} "
+            f"RK4 sub-steps per sample (at most {MAX_SUBSTEPS}); lower the damping "
+            "(robot.damping or the URDF's <dynamics damping>), shorten dt, or set "
+            "plant.substeps yourself")
     note = "" if n == 1 else (
         f"the URDF joint friction of '{robot.name}' is stiff at dt = {cfg.time.dt:g} s "
         f"(dt lambda_max = {stiff:.3g} > 1): the plant takes {n} RK4 sub-steps per sample")
@@ -454,7 +497,45 @@ def place(cfg: Config, robot: Robot) -> Placement | None:
     if len(axes) < 2:
         raise ConfigError(f"'reference': a robot_circle needs two task axes; frame '{frame}' "
                           f"moves along {len(axes)}")
-    return placement.task_circle(robot, frame, axes, ref.fraction)
+    return _clear_task_circle(cfg, robot, frame, axes)
+
+
+#: Start postures tried for a task-space robot_circle before it is refused.
+PLACEMENT_TRIES = 8
+
+
+def _clear_task_circle(cfg: Config, robot: Robot, frame: str, axes: list[int]) -> Placement:
+    """The task circle from the most manipulable start posture whose whole circle the arm
+    can follow without coming near a singular posture (manipulability above 1.5 times the
+    output's singular_threshold times the start's: the run's own stop rule, with a margin
+    for the learning trials' deviation from the reference); else the next posture,
+    up to PLACEMENT_TRIES; else a ConfigError saying where the best one failed."""
+    from ilc_pin.model.task import least_manipulable
+
+    t = np.arange(cfg.time.N + 1) * cfg.time.dt
+    worst: tuple[float, int, int] | None = None
+    for i, theta0 in enumerate(placement.task_starts(robot, frame, axes)[:PLACEMENT_TRIES]):
+        placed = placement.task_circle(robot, frame, axes, cfg.reference.fraction, theta0)
+        q0 = robot.configuration(theta0)
+        output = build_output(cfg, robot, theta0)
+        start = output.measure(q0, np.zeros(robot.nv))[:output.m]
+        r = build_reference(cfg, start, output.m, placed).sample(t)
+        k, ratio, miss = least_manipulable(output, r, q0, cfg.time.dt)  # type: ignore[arg-type]
+        if ratio > 1.5 * output.singular_threshold and miss < 1e-3 * placed.amplitude:
+            if i:
+                log.info("task circle: start posture %d of %d keeps the arm clear of "
+                         "singular postures", i + 1, PLACEMENT_TRIES)
+            return placed
+        if worst is None or ratio > worst[0]:
+            worst = (ratio, k, i)
+    assert worst is not None
+    raise ConfigError(
+        f"'reference': the task circle of radius {placed.amplitude:.3g} m passes near a "
+        f"singular posture of '{robot.name}' from each of the {PLACEMENT_TRIES} most "
+        f"manipulable start postures (at best, manipulability falls to {worst[0]:.2g} of the "
+        f"start's at t = {worst[1] * cfg.time.dt:.3g} s, or the arm cannot follow it); "
+        "lower 'reference.fraction', track fewer axes ('output.axes') or give "
+        "'initial_state.q0'")
 
 
 def _initial_angles(cfg: Config, robot: Robot) -> np.ndarray:

@@ -8,6 +8,7 @@ with the same kind of message.
 
 from __future__ import annotations
 
+import math
 import re
 import types
 import typing
@@ -18,8 +19,8 @@ from ilc_pin.config.schema import (AfterValidator, Field, NonNegativeFloat, Plai
                                    PositiveFloat, PositiveInt, Section, SchemaError,
                                    section_validator)
 
-from ilc_pin.errors import ConfigError
 from ilc_pin.config.safe_yaml import YamlError, check_plain, format_loc, read_yaml_file
+from ilc_pin.errors import ConfigError, cut
 
 #: A config's `name` names its result folder runs/<name>: a plain file name, never a path.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,127}")
@@ -51,12 +52,15 @@ def _with_robot_name(data: dict[str, Any]) -> dict[str, Any]:
 def check_name(name: str) -> str:
     """`name` if it is a safe result folder name (NAME_PATTERN), else a ValueError."""
     if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
-        raise ValueError(f"name {name!r} is not allowed: it must be {NAME_RULE}")
+        raise ValueError(f"name {cut(repr(name))} is not allowed: it must be {NAME_RULE}")
     return name
 
 
 MAX_SAMPLES = 10_000_000
 """At most this many samples N = T / dt per trial."""
+#: Longest sample period [s]: no arm is controlled at less than 1 Hz, and a longer dt
+#: overflows the friction's sub-step count (dt times its fastest rate).
+MAX_DT = 1.0
 
 
 def _rectangular(value: Any) -> Any:
@@ -210,23 +214,70 @@ class PlantCfg(Strict):
     (default: channel.servo, i.e. the learner knows it exactly); its type must match
     channel.servo's."""
 
-    type: Literal["torque", "kinematic", "mujoco", "external"] = "torque"
+    type: Literal["torque", "kinematic", "mujoco", "external", "franka"] = "torque"
     robot: RobotCfg | None = None
     damping: Gain = 0.0
     substeps: Union[Literal["auto"], PositiveInt] = "auto"
     servo: ServoCfg | None = None
     mujoco: "MujocoCfg | None" = None
     external: "ExternalCfg | None" = None
+    franka: "FrankaCfg | None" = None
 
     @section_validator(mode="after")
     def _sections(self) -> "PlantCfg":
-        for name in ("mujoco", "external"):
+        for name in ("mujoco", "external", "franka"):
             if getattr(self, name) is not None and self.type != name:
                 raise ValueError(f"section '{name}' belongs to plant type '{name}', not "
                                  f"'{self.type}'")
         if self.type == "external" and self.external is None:
             raise ValueError("plant type 'external' needs section 'external' with 'object' "
                              "(module:attribute) or 'program' (a command line)")
+        if self.type == "franka" and self.franka is None:
+            raise ValueError("plant type 'franka' needs section 'franka' with at least "
+                             "'host' (the arm's FCI address, e.g. 172.16.0.2)")
+        return self
+
+
+class FrankaCfg(Strict):
+    """A Franka arm (FR3 or Panda) driven through libfranka plays every trial of `ilc-pin
+    run` (`session/franka.py`, optional extra ilc_pin[franka]). host: the FCI address (port
+    1337); realtime: `enforce` (libfranka refuses a kernel without realtime scheduling, as
+    a real arm needs) or `ignore` (a simulator); interface: `torque` (the config's joint PD
+    runs in the 1 kHz callback) or `joint_impedance` (reference q, dq tracked with
+    `stiffness` [N m/rad] and `damping` [N m s/rad], which must be the config's feedback
+    gains, plus the learned torque; the robot model's Coriolis torque is added);
+    speed_factor: fraction (0, 1] of the arm's joint velocity and acceleration limits for
+    the move to q0; start_tolerance [rad]: the largest |q - q0| at the end of that move for
+    a trial to start; settle_time [s]: the longest wait at q0 for the arm to come to rest;
+    recover: run libfranka's automatic error recovery before every trial; max_missed_run:
+    the most consecutive 1 ms cycles a trial may miss (the client late for the robot's
+    state; more is played again, at most `retries` times); connect_timeout
+    [s]: how long to wait for the FCI server to answer (at most 5 s; with the handshake
+    probe a missing or silent server is reported within 10 s)."""
+
+    host: str
+    client: Literal["pylibfranka"] = "pylibfranka"
+    realtime: Literal["enforce", "ignore"] = "enforce"
+    interface: Literal["torque", "joint_impedance"] = "torque"
+    stiffness: list[PositiveFloat] | None = None
+    damping: list[NonNegativeFloat] | None = None
+    speed_factor: Annotated[float, Field(gt=0.0, le=1.0)] = 0.2
+    start_tolerance: PositiveFloat = 1e-3
+    settle_time: PositiveFloat = 3.0
+    recover: bool = True
+    max_missed_run: Annotated[int, Field(ge=0, le=10)] = 5
+    retries: Annotated[int, Field(ge=0)] = 2
+    connect_timeout: Annotated[float, Field(gt=0.0, le=5.0)] = 3.0
+
+    @section_validator(mode="after")
+    def _gains(self) -> "FrankaCfg":
+        has = (self.stiffness is not None, self.damping is not None)
+        if self.interface == "joint_impedance" and not all(has):
+            raise ValueError("interface 'joint_impedance' needs 'stiffness' and 'damping' "
+                             "(7 values each, the impedance the arm tracks q_ref with)")
+        if self.interface == "torque" and any(has):
+            raise ValueError("'stiffness' and 'damping' belong to interface "
+                             "'joint_impedance'; the torque interface's gains are 'feedback'")
         return self
 
 
@@ -268,7 +319,13 @@ class TimeCfg(Strict):
 
     @section_validator(mode="after")
     def _multiple(self) -> "TimeCfg":
+        if not self.dt <= MAX_DT:
+            raise ValueError(f"dt = {self.dt:g} s is longer than {MAX_DT:g} s; a sample "
+                             "period is the control loop's (1 ms to 10 ms on an arm)")
         n = self.T / self.dt
+        if not n >= 1:
+            raise ValueError(f"T = {self.T:g} s is shorter than dt = {self.dt:g} s; a trial "
+                             "has at least one sample: choose T = k * dt with k >= 1")
         if not n <= MAX_SAMPLES:
             raise ValueError(f"T / dt = {n:.3g} samples per trial; at most {MAX_SAMPLES:.0e} "
                              "(raise dt or shorten T)")
@@ -510,6 +567,8 @@ def _non_negative(value: Any) -> float | list[float]:
     if not values or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
                              for x in values):
         raise ValueError("expected a number or a list of numbers")
+    if not all(math.isfinite(x) for x in values):
+        raise ValueError("must be finite numbers (not nan or inf)")
     if min(values) < 0:
         raise ValueError("must be >= 0 (a standard deviation)")
     return [float(x) for x in values] if isinstance(value, list) else float(value)
@@ -678,7 +737,8 @@ class MeasurementCfg(Strict):
 
 
 class Config(Strict):
-    """A whole experiment. See configs/ for examples and README.md for every field."""
+    """A whole experiment. See configs/ for examples and docs/guide/configuration.md for every
+    field."""
 
     name: Annotated[str, PlainValidator(check_name)] | None = None
     description: str = ""
@@ -700,6 +760,11 @@ class Config(Strict):
     overrides: list[str] = []
     """The `PATH=VALUE` overrides this config was made with (`ilc-pin run --set`, sweep
     members): a record only, the values above already include them."""
+    chosen: dict[str, Any] | None = None
+    """Written by ilc-pin into a run's config.yaml: what each `auto` or unset value became
+    (q0, a task output's frame and axes, the PD gains; `Experiment.chosen`). A record
+    only: a config that carries it runs as if it were absent; copy a value into its
+    section to reuse it."""
 
     def resolved(self) -> dict[str, Any]:
         """The config with every default filled in, as plain data (written to config.yaml)."""
@@ -772,8 +837,7 @@ def _unwrap(node: Any, tag: Any) -> Any:
 
 def _cut(value: Any, limit: int = 80) -> str:
     """repr of a value, cut to about `limit` characters (a 1 MB string is not echoed)."""
-    text = repr(value)
-    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+    return cut(repr(value), limit)
 
 
 def _describe(err: dict[str, Any]) -> str:
