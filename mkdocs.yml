@@ -77,6 +77,7 @@ nav:
       - Performance: guide/performance.md
       - Input checks: guide/input-checks.md
       - Development: guide/development.md
+      - Testing: guide/testing.md
   - Architecture: architecture.md
   - API reference:
       - Public API: api/index.md

@@ -10,15 +10,62 @@ each page it used is saved as test-artifacts/<test>-<k>.png at the repository ro
 from __future__ import annotations
 
 import copy
+import os
 import re
+import select
 import shutil
+import socket
+import tempfile
+import time
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import pytest
 import yaml
 
+from no_skip import pytest_make_collect_report, pytest_runtest_makereport  # noqa: F401
+
+#: The cache (compiled loops, URDF check stamps; `ilc_pin.cache.cache_root`) of this test
+#: session: a fresh temporary folder, so the suite never reads or writes the user's cache
+#: (a stale stamp there would skip a URDF check). Set before any test runs; subprocesses
+#: inherit it. Tests that need an empty cache of their own still set ILC_PIN_CACHE.
+SESSION_CACHE = Path(tempfile.mkdtemp(prefix="ilc_pin-test-cache-"))
+os.environ["ILC_PIN_CACHE"] = str(SESSION_CACHE)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    shutil.rmtree(SESSION_CACHE, ignore_errors=True)
+
+
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now, chosen by the system (bind port
+    0), so tests that start servers never collide on a fixed port."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def read_line(stream: Any, seconds: float) -> str:
+    """The next line a process writes to the pipe `stream`, within `seconds`: "" at the end
+    of its output; the test fails when no whole line comes in time. Read straight from the
+    file descriptor, byte by byte, so no buffer holds back what `communicate` reads later."""
+    fd, out = stream.fileno(), bytearray()
+    deadline = time.monotonic() + seconds
+    while not out.endswith(b"\n"):
+        left = deadline - time.monotonic()
+        if left <= 0 or not select.select([fd], [], [], left)[0]:
+            raise AssertionError(f"the process printed no whole line within {seconds} s "
+                                 f"(so far: {bytes(out)!r})")
+        chunk = os.read(fd, 1)
+        if not chunk:
+            break
+        out += chunk
+    return out.decode(errors="replace")
+
+
 PAPER = ROOT / "configs" / "paper"
 DATA = Path(__file__).resolve().parent / "data"
 ARTIFACTS = ROOT / "test-artifacts"

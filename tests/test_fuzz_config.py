@@ -5,9 +5,12 @@ a hang. `ilc-pin run` on a mutated small config exits 0 or 2, never with a trace
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import os
 import signal
+import tempfile
+import time
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -22,6 +25,7 @@ from ilc_pin.cli import main
 from ilc_pin.config.sections import load_config
 from ilc_pin.errors import IlcError
 from ilc_pin.experiment import build_experiment
+from ilc_pin.sweep.spec import load_sweep
 
 SHIPPED = sorted(PAPER.glob("**/*.yaml")) + sorted(PAPER.parent.glob("*.yaml"))
 SMALL = [p for p in SHIPPED if "planar" in p.read_text() and "ur5" not in p.read_text()]
@@ -33,16 +37,21 @@ FUZZ = settings(max_examples=EXAMPLES, deadline=None,
 
 @contextlib.contextmanager
 def time_limit(seconds: float) -> Iterator[None]:
-    """Fail (instead of hanging the suite) if the block runs longer than `seconds`."""
+    """Fail (instead of hanging the suite) if the block runs longer than `seconds`. The
+    alarm it replaces (pytest-timeout's per-test limit) is set again afterwards with the time
+    it had left, so both limits hold."""
     def alarm(*_: Any) -> None:
         raise TimeoutError(f"took more than {seconds} s: a hang")
     previous = signal.signal(signal.SIGALRM, alarm)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    start = time.monotonic()
+    left, _ = signal.setitimer(signal.ITIMER_REAL, seconds)
     try:
         yield
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+        if left > 0:
+            signal.setitimer(signal.ITIMER_REAL, max(left - (time.monotonic() - start), 1e-3))
 
 
 scalars = st.one_of(
@@ -106,6 +115,21 @@ def mutated_configs(draw: st.DrawFn, files: list[Path]) -> dict[str, Any]:
     return data
 
 
+@st.composite
+def perturbed_configs(draw: st.DrawFn, files: list[Path]) -> dict[str, Any]:
+    """A shipped config with one to three of its numbers scaled, zeroed or negated: odd
+    values of the right type, which mostly pass the config check and reach the run."""
+    data = yaml.safe_load(draw(st.sampled_from(files)).read_text())
+    for _ in range(draw(st.integers(1, 3))):
+        numbers = [p for p in paths(data) if type(container(data, p)[p[-1]]) in (int, float)]
+        path = draw(st.sampled_from(numbers))
+        parent, key = container(data, path), path[-1]
+        factor = draw(st.sampled_from([2.0, 0.5, -1.0, 10.0, 1e-3, 1e3, 0.0]))
+        value = parent[key] * factor
+        parent[key] = int(value) if isinstance(parent[key], int) else value
+    return data
+
+
 def dump(data: Any) -> str:
     return yaml.safe_dump(data, sort_keys=False, allow_unicode=True)
 
@@ -144,29 +168,82 @@ def test_a_mutated_yaml_text_loads_or_raises_ilc_error(tmp_path: Path, source, e
     loads_or_ilc_error(path)
 
 
-@settings(FUZZ, max_examples=max(EXAMPLES // 4, 10))
-@given(data=mutated_configs(SMALL))
-def test_run_on_a_mutated_config_exits_0_or_2_with_one_message(tmp_path: Path, capsys,
-                                                                data) -> None:
-    if isinstance(data.get("stop"), dict):  # keep each run short: at most 2 trials
-        data["stop"]["max_iterations"] = 1
-    time = data.get("time")
-    if isinstance(time, dict) and all(isinstance(time.get(k), (int, float)) and not
-                                      isinstance(time.get(k), bool) for k in ("T", "dt")):
-        if time["dt"] > 0 and math.isfinite(time["T"]) and time["T"] / time["dt"] > 400:
-            time["T"] = 400 * time["dt"]
-    path = tmp_path / "c.yaml"
-    path.write_text(dump(data))
-    with time_limit(60):
-        code = main(["run", str(path), "--out", str(tmp_path / "run")])
-    err = capsys.readouterr().err
-    assert code in (0, 2)
-    assert "Traceback" not in err
-    if code == 2:
-        assert err.startswith("error: ")
+#: The share of the examples that must reach the learning loop (write trial 0): a fuzz that
+#: never gets past the config check tests nothing of the run. Structural mutations alone
+#: reach it 9 % of the time (18 of 200 random examples); with the perturbed numbers as
+#: well, 48 % (144 of 300 random), and 12 of the 37 derandomized examples (32 %). For 37
+#: random examples (ILC_FUZZ_RANDOM=1) a fifth is about 3 standard deviations below 48 %.
+RAN_AT_LEAST = 0.2
 
 
-@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
-def test_every_shipped_config_still_loads(path: Path) -> None:
-    loads_or_ilc_error(path)
-    load_config(path)
+def test_run_on_a_mutated_config_exits_0_or_2_with_one_message(tmp_path: Path,
+                                                                capsys) -> None:
+    """Each example runs in a fresh folder (one folder for all would refuse every run after
+    the first with "already holds N trial files")."""
+    ran: list[bool] = []
+
+    @settings(FUZZ, max_examples=max(EXAMPLES // 4, 10))
+    @given(data=st.one_of(perturbed_configs(SMALL), mutated_configs(SMALL)))
+    def one(data: dict[str, Any]) -> None:
+        if isinstance(data.get("stop"), dict):  # keep each run short: at most 2 trials
+            data["stop"]["max_iterations"] = 1
+        grid = data.get("time")
+        if isinstance(grid, dict) and all(isinstance(grid.get(k), (int, float)) and not
+                                          isinstance(grid.get(k), bool) for k in ("T", "dt")):
+            if grid["dt"] > 0 and math.isfinite(grid["T"]) and grid["T"] / grid["dt"] > 400:
+                grid["T"] = 400 * grid["dt"]
+        folder = Path(tempfile.mkdtemp(dir=tmp_path))
+        path = folder / "c.yaml"
+        path.write_text(dump(data))
+        capsys.readouterr()
+        with time_limit(60):
+            code = main(["run", str(path), "--out", str(folder / "run")])
+        err = capsys.readouterr().err
+        assert code in (0, 2)
+        assert "Traceback" not in err
+        if code == 2:
+            assert err.startswith("error: ")
+        ran.append((folder / "run" / "trials" / "trial_0000.npz").is_file())
+
+    one()
+    share = sum(ran) / len(ran)
+    assert share >= RAN_AT_LEAST, (f"only {sum(ran)} of {len(ran)} mutated configs reached "
+                                   "the learning loop")
+
+
+CONFIGS = PAPER.parent
+EVERY = sorted(p for p in CONFIGS.rglob("*.yaml") if p.parent.name != "sweeps")
+SWEEPS = sorted((CONFIGS / "sweeps").glob("*.yaml"))
+
+
+def test_the_shipped_configs_cover_every_folder_of_configs() -> None:
+    folders = {p.parent for p in EVERY + SWEEPS}
+    assert folders == {d for d in [CONFIGS, *CONFIGS.rglob("*")] if d.is_dir()}
+    assert {"robot", "noilc", "templates", "sweeps", "paper", "readings"} <= {
+        d.name for d in folders}
+
+
+@pytest.mark.parametrize("path", EVERY, ids=lambda p: str(p.relative_to(CONFIGS)))
+def test_every_shipped_config_builds(path: Path) -> None:
+    """Every config in configs/ (the templates name a robot, the Panda, in robot.source)
+    builds its experiment: any error fails, a ConfigError included."""
+    with time_limit(120):
+        build_experiment(load_config(path))
+
+
+loaded_sweep = functools.cache(load_sweep)
+MEMBERS = [(path, member) for path in SWEEPS for member in load_sweep(path).members()]
+
+
+def test_every_shipped_sweep_has_its_members() -> None:
+    for path in SWEEPS:
+        sweep = load_sweep(path)
+        assert sum(p == path for p, _ in MEMBERS) == sweep.size > 1
+
+
+@pytest.mark.slow  # 312 members; the 100 norm-optimal ones linearize (about 1 s each)
+@pytest.mark.parametrize("path,member", MEMBERS,
+                         ids=[f"{p.stem}-{m.name}" for p, m in MEMBERS])
+def test_every_member_of_every_shipped_sweep_builds(path: Path, member) -> None:
+    with time_limit(120):
+        build_experiment(loaded_sweep(path).member_config(member))
