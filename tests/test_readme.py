@@ -79,9 +79,13 @@ def run_shell(command: str, clone: Path, timeout: float = 600, where: str = "REA
                     break
                 seen += chunk
             assert "open http://127.0.0.1" in seen, f"{command!r} printed:\n{seen}"
-        finally:
+        finally:  # the server and anything it started, by the process group of its pid
             os.killpg(proc.pid, signal.SIGINT)
-            proc.wait(timeout=30)
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=30)
         return
     done = subprocess.run(["bash", "-c", line], cwd=clone, env=env, capture_output=True,
                           text=True, timeout=timeout)
