@@ -25,9 +25,10 @@ behave like it beyond what the config needs.
 
 Why a validator of our own: pydantic's import and the building of its validators for the
 config's ~40 sections took about a third of `ilc-pin run`'s start-up (0.13 s). msgspec was
-measured as the maintained alternative: it imports in 77 to 170 ms here (more than this
-module's 80 ms with `typing`) and stops at the first error, where a config's user wants
-every problem at once. Here a section's type hints are resolved on its first validation,
+measured as the maintained alternative (`benchmarks/validator_choice.py`, fresh processes
+against a bare interpreter): it adds 26 ms to import where this module adds 17 ms, and it
+reports only the first error of a document with two, where a config's user wants every
+problem at once. Here a section's type hints are resolved on its first validation,
 and validation walks the hints directly (configs are small: well under a millisecond).
 """
 
