@@ -16,6 +16,7 @@ the same way, page by page in the order of mkdocs.yml's navigation.
 from __future__ import annotations
 
 import os
+import re
 import shlex
 import shutil
 import signal
@@ -32,11 +33,25 @@ from docs_pages import blocks, docs_dir, nav_pages, runnable_blocks
 SERVES = ("ilc-pin view",)
 
 
+HEREDOC = re.compile(r"<<-?\s*'?\"?(\w+)'?\"?")
+
+
 def commands(body: str) -> list[str]:
-    """Shell commands of a bash block: comments dropped, continuation lines joined."""
-    out, pending = [], ""
+    """Shell commands of a bash block: comments dropped, continuation lines joined, a
+    here-document (`cat > f <<'EOF'` ... `EOF`) kept whole, as written, with its command."""
+    out, pending, here = [], "", None
     for raw in body.splitlines():
+        if here is not None:  # inside a here-document: the text as it is
+            out[-1] += "\n" + raw
+            if raw.strip() == here:
+                here = None
+            continue
         line = raw.split(" #")[0].rstrip() if not raw.lstrip().startswith("#") else ""
+        opened = HEREDOC.search(line)
+        if opened and not pending:
+            out.append(line.strip())
+            here = opened.group(1)
+            continue
         if not line.strip() and not pending:
             continue
         if line.endswith("\\"):

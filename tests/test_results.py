@@ -139,7 +139,7 @@ def test_replay_readers_skip_a_damaged_trial_and_say_so(run_dir, made_run, kind,
     assert len(run.trials) == 2 and "trial_0002.npz" in caplog.text
     assert main(["export-html", str(run_dir), "-o", str(tmp_path / "r.html")]) == 0
     assert (tmp_path / "r.html").stat().st_size > 10_000
-    assert "Iterations 0 (" in capsys.readouterr().out  # trials 0 and 1 replayed
+    assert ". 2 trials (" in capsys.readouterr().out  # trials 0 and 1 on the page, 2 left out
 
 
 def test_export_html_of_a_run_whose_first_trial_is_damaged_is_one_paragraph(

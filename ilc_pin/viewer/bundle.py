@@ -22,7 +22,8 @@ import numpy as np
 
 from ilc_pin.errors import ResultsError
 from ilc_pin.model.robot import Robot
-from ilc_pin.store.results import list_trials, load_run, read_summary, read_trial
+from ilc_pin.store.results import (expected_shape, list_trials, load_run, read_summary,
+                                   read_trial)
 from ilc_pin.trial import Trial
 from ilc_pin.viewer.arm import b64, kinematics, outline, parts
 from ilc_pin.viewer.geometry import camera_direction, frame_points
@@ -208,9 +209,10 @@ class FolderFeed:
 
     def trials(self, after: int = -1) -> list[dict[str, Any]]:
         """Trials with index > after, reading files that landed since the last call."""
+        shape = expected_shape(self.config)  # a trial of another robot is not this run's
         for path in list_trials(self.directory)[len(self._sent):]:
             try:
-                trial = read_trial(path)
+                trial = read_trial(path, shape=shape)
             except ResultsError as exc:
                 log.info("%s; trying again at the next poll", exc)
                 break
