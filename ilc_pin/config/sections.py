@@ -509,6 +509,22 @@ class RedundancyCfg(Strict):
         return self
 
 
+class ConstraintsCfg(Strict):
+    """Bounds on the next trial for constrained norm-optimal ILC (learning/constrained.py),
+    as the update's linear model predicts it. effort: |applied input| [N m], `urdf` (the
+    URDF effort limits times effort_factor, default) or a number or one per joint, or null
+    (no bound); rate: |rate of the applied input| [N m/s] (number or per joint; a Franka's
+    FCI rejects above 1000); position_margin [rad]: bound the joint positions to the URDF
+    limits shrunk by it (null: no bound); velocity_factor: bound |joint velocity| to the
+    URDF velocity limits times it (null: no bound)."""
+
+    effort: Union[Literal["urdf"], NonNegativePerJoint, None] = "urdf"
+    effort_factor: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
+    rate: NonNegativePerJoint | None = None
+    position_margin: NonNegativeFloat | None = None
+    velocity_factor: Annotated[float, Field(gt=0.0, le=1.0)] | None = None
+
+
 class NormOptimalCfg(Strict):
     """Norm-optimal ILC (learning/norm_optimal.py): minimise ||e_{i+1}||_Q^2 +
     ||u_{i+1} - u_i||_R^2 + ||u_{i+1}||_S^2 on the closed-loop linearization.
@@ -519,7 +535,8 @@ class NormOptimalCfg(Strict):
     (default: once, before trial 0, along the learner's model's predicted trial, so each
     update is only the affine Riccati sweep) or last_trial (exact, re-linearized along
     every trial); model_updates (prediction only, default 2): exact updates learned on the
-    learner's own model before that trial is predicted (0: the first trial itself)."""
+    learner's own model before that trial is predicted (0: the first trial itself);
+    constraints: bounds on the next trial (constrained ILC, a QP per update)."""
 
     law: Literal["norm_optimal"]
     Q: Union[Literal["auto"], Gain] = "auto"
@@ -528,9 +545,23 @@ class NormOptimalCfg(Strict):
     solver: Literal["riccati", "lifted"] = "riccati"
     linearize: Literal["last_trial", "prediction"] = "prediction"
     model_updates: Annotated[int, Field(ge=0, le=20)] | None = None
+    constraints: ConstraintsCfg | None = None
 
 
-UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg], Field(discriminator="law")]
+class GradientCfg(Strict):
+    """Gradient ILC with the model's adjoint (learning/gradient.py): du = step /
+    ||G||_Q^2 G^T Q e on the closed-loop linearization. Q: (2m x 2m) >= 0 (default auto, as
+    norm_optimal's); step: in (0, 2), 1 by default (the largest monotone step on the model
+    is 2); linearize: prediction (once, along the learner's predicted first trial, default)
+    or last_trial."""
+
+    law: Literal["gradient"]
+    Q: Union[Literal["auto"], Gain] = "auto"
+    step: Annotated[float, Field(gt=0.0, lt=2.0)] = 1.0
+    linearize: Literal["last_trial", "prediction"] = "prediction"
+
+
+UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg, GradientCfg], Field(discriminator="law")]
 
 
 class QFilterCfg(Strict):
@@ -716,7 +747,12 @@ class MeasurementCfg(Strict):
     """How a measured trial is read and put on the trial's time grid (ilc_pin/alignment.py,
     docs/measured-data.md). start: the log time [s] of the trial's t = 0, or `command_stamps`
     (the command's start as logged), `first_sample`, or `auto` (command stamps if the log has
-    them, else the start found by matching measured and reference motion). estimate_delay:
+    them, else the start found by matching measured and the learner's predicted motion).
+    latency [s]: how much the log's samples lag the arm (a sample stamped t shows the arm at
+    t - latency), known from the robot's or logger's documentation: the log is read at
+    start + latency + t_k (docs/guide/measurement-timing.md: start is when the command
+    began on the log's clock, latency a property of the logger; null: not known, read as
+    0 and said once per session when a delay is found). estimate_delay:
     estimate the log's constant lag behind the command, within +-max_delay [s];
     compensate_delay: shift the data by it (only for a pure measurement delay; by default the
     learner sees the motion as it happened after the command's start). velocity: `measured`
@@ -727,6 +763,7 @@ class MeasurementCfg(Strict):
 
     topic: str = "/joint_states"
     start: Union[Literal["auto", "command_stamps", "first_sample"], float] = "auto"
+    latency: NonNegativeFloat | None = None
     estimate_delay: bool = True
     max_delay: NonNegativeFloat = 0.05
     compensate_delay: bool = False
