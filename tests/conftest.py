@@ -14,7 +14,6 @@ import os
 import re
 import select
 import shutil
-import socket
 import tempfile
 import time
 from pathlib import Path
@@ -38,14 +37,6 @@ def pytest_unconfigure(config: pytest.Config) -> None:
 
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on now, chosen by the system (bind port
-    0), so tests that start servers never collide on a fixed port."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def read_line(stream: Any, seconds: float) -> str:
