@@ -88,6 +88,8 @@ def test_norm_optimal_ilc_on_the_simulated_fr3_lowers_J_fifty_fold_in_two_update
     assert np.allclose(np.diff(raw["time"])[np.diff(raw["index"]) == 1], 1e-3, atol=1e-6)
     # tau_J includes the gravity the robot adds (at rest, joint 4 holds the forearm up)
     assert np.max(np.abs(raw["tau_J"][0] - raw["tau"][0])) > 2.0
+    # the 1 kHz loop ran at the default realtime priority (these tests run as root)
+    assert float(raw["priority"]) == 80.0
 
 
 @pytest.mark.slow
@@ -308,3 +310,54 @@ def test_missed_and_extra_cycles_are_counted_from_the_robot_time_index() -> None
     assert longest_gap(np.array([0, 1, 5, 6, 7, 8, 9, 10]), 10) == 3
     assert longest_gap(np.array([0, 1, 2, 3, 4, 5, 6, 7, 8]), 10) == 2  # the end
     assert longest_gap(np.array([3, 4, 5, 6, 7, 8, 9, 10]), 10) == 3  # the start
+
+
+def _policy() -> tuple[int, int]:
+    return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+
+
+def test_the_1khz_loop_runs_under_sched_fifo_at_the_priority_and_drops_it_after() -> None:
+    from ilc_pin.session.franka import realtime_priority
+
+    before = _policy()
+    assert before[0] != os.SCHED_FIFO
+    with realtime_priority(80, enforce=True) as got:
+        assert got == 80 and _policy() == (os.SCHED_FIFO, 80)
+    assert _policy() == before
+    with pytest.raises(ZeroDivisionError), realtime_priority(35, enforce=False):
+        assert _policy() == (os.SCHED_FIFO, 35)
+        1 / 0  # an error in the loop (a reflex) must not leave the learner at realtime
+    assert _policy() == before
+    with realtime_priority(0, enforce=True) as got:
+        assert got == 0 and _policy() == before
+
+
+#: Calls realtime_priority in a process that may not use realtime scheduling.
+REFUSED = """
+import logging, os, sys
+logging.basicConfig(level=logging.WARNING, format="%(message)s")
+from ilc_pin.session.external import RobotFailed
+from ilc_pin.session.franka import realtime_priority
+try:
+    with realtime_priority(80, enforce=sys.argv[1] == "enforce") as got:
+        print("got", got, os.sched_getscheduler(0) == os.SCHED_FIFO)
+except RobotFailed as exc:
+    print("failed", exc)
+"""
+
+
+@pytest.mark.parametrize("realtime", ["enforce", "ignore"])
+def test_a_refused_realtime_priority_stops_an_enforcing_run_and_only_warns_otherwise(
+        realtime: str) -> None:
+    # an unprivileged user (nobody) without an rtprio limit: the kernel refuses SCHED_FIFO
+    r = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups",
+                        sys.executable, "-c", REFUSED, realtime], capture_output=True,
+                       text=True, timeout=60, env=os.environ | {"PYTHONPATH": str(ROOT)},
+                       cwd="/")
+    assert r.returncode == 0, r.stderr
+    if realtime == "enforce":
+        assert r.stdout.startswith("failed cannot run the 1 kHz loop at realtime priority 80")
+        assert "rtprio" in r.stdout and "plant.franka.priority: 0" in r.stdout
+    else:
+        assert r.stdout.strip() == "got 0 False"
+        assert "runs at normal priority: realtime priority 80 was refused" in r.stderr

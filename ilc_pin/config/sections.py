@@ -253,7 +253,12 @@ class FrankaCfg(Strict):
     the most consecutive 1 ms cycles a trial may miss (the client late for the robot's
     state; more is played again, at most `retries` times); connect_timeout
     [s]: how long to wait for the FCI server to answer (at most 5 s; with the handshake
-    probe a missing or silent server is reported within 10 s)."""
+    probe a missing or silent server is reported within 10 s); priority: the SCHED_FIFO
+    priority (1-99) the client's 1 kHz loop (the move to q0 and the trial) runs at, so that
+    no other process on the control PC delays a tick, as libfranka's own control loop does
+    with `realtime: enforce`; 0 keeps normal scheduling. Where the operating system does not
+    allow it (no root, no `rtprio` limit), `enforce` stops the run and says how to allow
+    it, `ignore` warns once and goes on."""
 
     host: str
     client: Literal["pylibfranka"] = "pylibfranka"
@@ -268,6 +273,7 @@ class FrankaCfg(Strict):
     max_missed_run: Annotated[int, Field(ge=0, le=10)] = 5
     retries: Annotated[int, Field(ge=0)] = 2
     connect_timeout: Annotated[float, Field(gt=0.0, le=5.0)] = 3.0
+    priority: Annotated[int, Field(ge=0, le=99)] = 80
 
     @section_validator(mode="after")
     def _gains(self) -> "FrankaCfg":

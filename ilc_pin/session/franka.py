@@ -35,8 +35,11 @@ from __future__ import annotations
 import gc
 import importlib
 import logging
+import os
 import socket
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -176,7 +179,7 @@ class Recording:
     q: list[Any] = field(default_factory=list)
     dq: list[Any] = field(default_factory=list)
     tau_J: list[Any] = field(default_factory=list)
-    tau: list[np.ndarray] = field(default_factory=list)
+    tau: list[list[float]] = field(default_factory=list)
     tick: list[float] = field(default_factory=list)
     index: list[int] = field(default_factory=list)
     #: wall and robot time [s] of the move to q0 (home_*) and wall time of the trial
@@ -207,6 +210,40 @@ def longest_gap(index: np.ndarray, N: int) -> int:
     return int((ends - starts).max()) if len(starts) else 0
 
 
+@contextmanager
+def realtime_priority(priority: int, enforce: bool, warn: bool = True) -> Iterator[int]:
+    """Run the block under SCHED_FIFO at `priority` (1-99) and give back the priority it
+    got: `priority`, or 0 where the operating system refuses (then RobotFailed if
+    `enforce`, else a warning if `warn`). The previous policy is restored after the block, so the
+    learning update between trials never runs at realtime priority."""
+    if priority == 0:
+        yield 0
+        return
+    setter = getattr(os, "sched_setscheduler", None)
+    try:
+        if setter is None:
+            raise PermissionError("this operating system has no SCHED_FIFO")
+        before = os.sched_getscheduler(0), os.sched_getparam(0)
+        setter(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:
+        how = ("run as root, or allow realtime priorities (an `rtprio 99` line for your user "
+               "in /etc/security/limits.conf, then log in again)")
+        if enforce:
+            raise RobotFailed(
+                f"cannot run the 1 kHz loop at realtime priority {priority} ({exc}): {how}; "
+                "or set plant.franka.priority: 0 (normal scheduling, only for a "
+                "simulator)") from None
+        if warn:
+            log.warning("the 1 kHz loop runs at normal priority: realtime priority %d was "
+                        "refused (%s); %s", priority, exc, how)
+        yield 0
+        return
+    try:
+        yield priority
+    finally:
+        os.sched_setscheduler(0, before[0], before[1])
+
+
 class FrankaArm:
     """The player of `plant.type: franka`: `arm(command)` homes the arm to the command's
     q0, plays it and returns the measured log; `close()` (or `with`) releases the arm."""
@@ -218,6 +255,7 @@ class FrankaArm:
         self.plf = import_client(cfg.client)
         self.robot: Any = None
         self.model: Any = None
+        self._warned = False  # the warning that realtime priority was refused, given
 
     def __enter__(self) -> FrankaArm:
         return self
@@ -294,18 +332,23 @@ class FrankaArm:
         Kp, Kv = np.asarray(command.Kp, float), np.asarray(command.Kv, float)
         if self.cfg.interface == "joint_impedance":
             Kp, Kv = np.diag(self.cfg.stiffness), np.diag(self.cfg.damping)
-        wall = time.perf_counter()
-        self._home(ctl, command.q0, np.diag(HOME_K), np.diag(HOME_D))
-        home_wall = time.perf_counter() - wall
-        collecting = gc.isenabled()
-        gc.disable()  # no collector pause inside the 1 kHz loop (the trial allocates little)
-        try:
-            rec = self._trial(ctl, command, Kp, Kv)
-        finally:
-            if collecting:
-                gc.enable()
+        c = self.cfg
+        with realtime_priority(c.priority, c.realtime == "enforce",
+                               warn=not self._warned) as priority:
+            self._warned = self._warned or priority < c.priority
+            wall = time.perf_counter()
+            self._home(ctl, command.q0, np.diag(HOME_K), np.diag(HOME_D))
+            home_wall = time.perf_counter() - wall
+            collecting = gc.isenabled()
+            gc.disable()  # no collector pause inside the 1 kHz loop (it allocates little)
+            try:
+                rec = self._trial(ctl, command, Kp, Kv)
+            finally:
+                if collecting:
+                    gc.enable()
         rec.timing = {"home_wall_s": home_wall, "home_robot_s": self._home_robot,
-                      "trial_wall_s": time.perf_counter() - wall - home_wall}
+                      "trial_wall_s": time.perf_counter() - wall - home_wall,
+                      "priority": float(priority)}
         return rec
 
     def _home(self, ctl: Any, q0: np.ndarray, Kp: np.ndarray, Kv: np.ndarray) -> None:
@@ -360,18 +403,32 @@ class FrankaArm:
         Per tick: tau = base_k - [Kp Kv] [q; q_dot] (+ Coriolis), base_k = command_k +
         Kp q_ref_k + Kv v_ref_k (+ the homing's integral torque, faded out over 0.1 s),
         precomputed; from sample N on, base_N without the command (hold at the end)."""
-        plf = self.plf
         N = len(command.command)
         base = np.asarray(command.q_ref, float) @ Kp.T + np.asarray(command.v_ref, float) @ Kv.T
         base[:N] += np.asarray(command.command, float)
         n_fade = min(N, 100)
         base[:n_fade] += np.linspace(1.0, 0.0, n_fade)[:, None] * self._held[None, :]
+        return self._ticks(ctl, base, Kp, Kv)
+
+    def _ticks(self, ctl: Any, base: np.ndarray, Kp: np.ndarray, Kv: np.ndarray
+               ) -> Recording:
+        """The 1 kHz loop: tau_k = base_k - Kp q - Kv q_dot (+ the robot model's Coriolis
+        torque in joint impedance), base (N+1, 7) [N m] precomputed.
+
+        Diagonal gains (every shipped config) are applied in plain Python on the state's
+        lists: 21 float operations, two to three times faster than the same in numpy on
+        arrays of 7, whose call overhead dominates and whose tail grows with it (median 20
+        against 38 us, p99.9 90 against 140-280 us measured against franky-sim);
+        full matrices take one numpy matrix-vector product per tick."""
+        rows, N = base.tolist(), len(base) - 1
+        diagonal = not (np.any(Kp - np.diag(np.diag(Kp))) or np.any(Kv - np.diag(np.diag(Kv))))
+        kp, kv = np.diag(Kp).tolist(), np.diag(Kv).tolist()
         K = np.ascontiguousarray(np.hstack([Kp, Kv]))
         coriolis = self.model.coriolis if self.model is not None else None
         rec = Recording()
         state = self._state
         t0 = state.time.to_sec()
-        perf, array, Torques = time.perf_counter, np.array, plf.Torques
+        perf, array, Torques, joints = time.perf_counter, np.array, self.plf.Torques, range(7)
         ticks, times, index, qs, dqs, taus, tau_Js = (rec.tick, rec.time, rec.index, rec.q,
                                                       rec.dq, rec.tau, rec.tau_J)
         while True:
@@ -379,10 +436,15 @@ class FrankaArm:
             t = state.time.to_sec()
             k = int(round((t - t0) * 1000.0))
             q, dq = state.q, state.dq
-            tau = base[k if k < N else N] - K @ array(q + dq)
+            if diagonal:
+                row = rows[k if k < N else N]
+                tau = [row[i] - kp[i] * q[i] - kv[i] * dq[i] for i in joints]
+            else:
+                tau = (base[k if k < N else N] - K @ array(q + dq)).tolist()
             if coriolis is not None:
-                tau += array(coriolis(state))
-            cmd = Torques(tau.tolist())
+                c = coriolis(state)
+                tau = [tau[i] + c[i] for i in joints]
+            cmd = Torques(tau)
             if k >= N:
                 cmd.motion_finished = True
             ticks.append(perf() - start)
