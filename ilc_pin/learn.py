@@ -51,6 +51,10 @@ def run_config(config_path: "str | Path | Config", out: str | Path | None = None
     cfg = (config_path if isinstance(config_path, Config)
            else load_config(config_path, overrides))
     out_dir = Path(out) if out is not None else default_out_dir(str(cfg.name))
+    if cfg.plant.type == "franka":  # the client libraries, before anything is built
+        from ilc_pin.session.franka import check_clients
+
+        check_clients(cfg)
     estimate = budget.estimate_for(cfg, build_robot(cfg.robot))
     budget.check(estimate, max_memory_mb, max_disk_mb, cfg.stop.max_iterations, out_dir)
     experiment = build_experiment(cfg)

@@ -93,6 +93,39 @@ def test_norm_optimal_ilc_on_the_simulated_fr3_lowers_J_fifty_fold_in_two_update
 
 
 @pytest.mark.slow
+def test_homing_through_franky_control_starts_every_trial_at_rest_at_q0_and_learns(
+        ns: Namespace, sim: Simulator, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    r = run(ns, "run", str(TORQUE), "--out", str(out), *SHORT, "--set",
+            "plant.franka.homing=franky", "--set", "stop.max_iterations=1")
+    assert r.returncode == 0, r.stderr
+    J = summary(out)["J"]
+    assert len(J) == 2 and J[1] < J[0] / 50, J
+    q0 = yaml.safe_load(TORQUE.read_text())["reference"]["start"]
+    for i in range(2):
+        raw = np.load(out / "robot" / f"trial_{i:04d}_states.npz")
+        # franky's JointMotion ends with the arm lagging its path by up to 0.02 rad on
+        # franky-sim; the wait at rest brings it within the start tolerance (1 mrad)
+        assert np.max(np.abs(raw["q"][0] - q0)) <= 1e-3
+        assert np.max(np.abs(raw["dq"][0])) <= 2e-2
+        assert np.isnan(float(raw["home_robot_s"])) and float(raw["home_wall_s"]) > 0.2
+
+
+def test_homing_through_franky_without_franky_control_names_the_extra(tmp_path: Path
+                                                                       ) -> None:
+    blocker = tmp_path / "block"
+    blocker.mkdir()
+    (blocker / "franky.py").write_text("raise ImportError('No module named franky')\n")
+    env = os.environ | {"PYTHONPATH": f"{blocker}{os.pathsep}{ROOT}"}
+    r = subprocess.run([sys.executable, "-m", "ilc_pin", "run", str(TORQUE), "--out",
+                        str(tmp_path / "run"), "--set", "plant.franka.homing=franky"],
+                       check=False, capture_output=True, text=True, env=env)
+    assert r.returncode == 2, r.stderr
+    assert "franky-control" in r.stderr and "ilc_pin[franka]" in r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
 def test_a_simulator_killed_mid_trial_stops_the_run_as_robot_failed_and_resume_continues(
         ns: Namespace, tmp_path: Path) -> None:
     out = tmp_path / "run"

@@ -258,7 +258,11 @@ class FrankaCfg(Strict):
     no other process on the control PC delays a tick, as libfranka's own control loop does
     with `realtime: enforce`; 0 keeps normal scheduling. Where the operating system does not
     allow it (no root, no `rtprio` limit), `enforce` stops the run and says how to allow
-    it, `ignore` warns once and goes on."""
+    it, `ignore` warns once and goes on; homing: how the arm moves to q0, `torque` (a
+    quintic path tracked in libfranka's torque control, then the trial in the same
+    control) or `franky` (franky-control's JointMotion on the robot's joint position
+    interface at relative dynamics factor `speed_factor`, in a child process, then a wait
+    at rest; needs franky-control, in ilc_pin[franka])."""
 
     host: str
     client: Literal["pylibfranka"] = "pylibfranka"
@@ -274,6 +278,7 @@ class FrankaCfg(Strict):
     retries: Annotated[int, Field(ge=0)] = 2
     connect_timeout: Annotated[float, Field(gt=0.0, le=5.0)] = 3.0
     priority: Annotated[int, Field(ge=0, le=99)] = 80
+    homing: Literal["torque", "franky"] = "torque"
 
     @section_validator(mode="after")
     def _gains(self) -> "FrankaCfg":

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import gc
 import importlib
+import json
 import logging
 import os
 import socket
@@ -48,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from ilc_pin.config.sections import Config, FrankaCfg
+from ilc_pin import errors
 from ilc_pin.errors import ConfigError
 from ilc_pin.io.measured import MeasuredLog
 from ilc_pin.session.external import ROBOT_DIR, Command, RobotFailed
@@ -86,6 +88,33 @@ def import_client(client: str = "pylibfranka") -> ModuleType:
             f"'{client}', which is not installed ({exc}). Install the optional extra: "
             "pip install 'ilc_pin[franka]' (it installs pylibfranka); to test "
             "without an arm, 'ilc_pin[test]' adds the franky-sim simulator") from None
+
+
+def check_franky() -> None:
+    """ConfigError naming the extra unless franky-control imports, tried in a child process
+    (its libfranka cannot be loaded next to pylibfranka's in this one)."""
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-c", "import franky"], capture_output=True,
+                       text=True, timeout=60)
+    if r.returncode != 0:
+        last = (r.stderr.strip().splitlines() or [f"exit code {r.returncode}"])[-1]
+        raise ConfigError(
+            "'plant.franka.homing': franky moves the arm to q0 with franky-control, which "
+            f"cannot be imported ({errors.cut(last)}). Install the optional extra: pip "
+            "install 'ilc_pin[franka]' (it installs pylibfranka and franky-control), or set "
+            "plant.franka.homing: torque")
+
+
+def check_clients(cfg: Config) -> None:
+    """ConfigError naming the extra unless the libraries the config needs are installed:
+    the libfranka binding, and franky-control for `homing: franky`."""
+    fc = cfg.plant.franka
+    assert fc is not None
+    import_client(fc.client)
+    if fc.homing == "franky":
+        check_franky()
 
 
 def check_config(cfg: Config, nv: int) -> None:
@@ -325,19 +354,24 @@ class FrankaArm:
             f"machine raise plant.franka.retries. Raw states in {ROBOT_DIR}/")
 
     def _attempt(self, command: Command) -> Recording:
+        c = self.cfg
+        wall = time.perf_counter()
+        if c.homing == "franky":
+            self._home_franky(command.q0)
         self._connect()
-        if self.cfg.recover:
+        if c.recover and c.homing == "torque":
             self.robot.automatic_error_recovery()
         ctl = self.robot.start_torque_control()
         Kp, Kv = np.asarray(command.Kp, float), np.asarray(command.Kv, float)
-        if self.cfg.interface == "joint_impedance":
-            Kp, Kv = np.diag(self.cfg.stiffness), np.diag(self.cfg.damping)
-        c = self.cfg
+        if c.interface == "joint_impedance":
+            Kp, Kv = np.diag(c.stiffness), np.diag(c.damping)
         with realtime_priority(c.priority, c.realtime == "enforce",
                                warn=not self._warned) as priority:
             self._warned = self._warned or priority < c.priority
-            wall = time.perf_counter()
-            self._home(ctl, command.q0, np.diag(HOME_K), np.diag(HOME_D))
+            if c.homing == "torque":
+                self._home(ctl, command.q0, np.diag(HOME_K), np.diag(HOME_D))
+            else:
+                self._start_at(ctl, command.q0)
             home_wall = time.perf_counter() - wall
             collecting = gc.isenabled()
             gc.disable()  # no collector pause inside the 1 kHz loop (it allocates little)
@@ -350,6 +384,62 @@ class FrankaArm:
                       "trial_wall_s": time.perf_counter() - wall - home_wall,
                       "priority": float(priority)}
         return rec
+
+    def _home_franky(self, q0: np.ndarray) -> None:
+        """The move to q0 through franky-control's JointMotion, in a child process
+        (`franky_home.py`); the pylibfranka connection is released for it."""
+        import subprocess
+        import sys
+
+        c = self.cfg
+        self.close()
+        argv = [sys.executable, str(Path(__file__).with_name("franky_home.py")), c.host,
+                c.realtime, f"{c.speed_factor:.17g}", "1" if c.recover else "0",
+                f"{c.start_tolerance:.17g}", f"{c.settle_time:.17g}",
+                *(f"{x:.17g}" for x in q0)]
+        # the longest move (every joint across its whole range) at the speed factor, twice,
+        # plus the wait at q0 and the child's start
+        limit = 2.0 * quintic_time(np.full(7, 2 * np.pi), c.speed_factor) + c.settle_time + 15.0
+        try:
+            r = subprocess.run(argv, capture_output=True, text=True, timeout=limit)
+        except subprocess.TimeoutExpired:
+            raise RobotFailed(f"the move to q0 through franky-control did not end within "
+                              f"{limit:.0f} s; check the arm and plant.franka.host") from None
+        try:
+            out = json.loads(r.stdout.strip().splitlines()[-1])
+        except (IndexError, ValueError):
+            out = {"error": errors.cut(r.stderr.strip() or f"exit code {r.returncode}")}
+        if "error" in out:
+            raise RobotFailed(f"the move to q0 through franky-control failed: {out['error']}")
+        self._home_robot = float("nan")  # the move is outside pylibfranka's robot time
+        log.info("trial move to q0 through franky-control: %.2f s, then %.2f s at rest",
+                 float(out["move_s"]), float(out["settle_s"]))
+
+    def _start_at(self, ctl: Any, q0: np.ndarray) -> None:
+        """After a move to q0 outside this control (franky-control): the trial starts from
+        the first state of the torque control, which must be at rest within the start
+        tolerance."""
+        state, _ = ctl.readOnce()
+        q, dq = np.array(state.q), np.array(state.dq)
+        self._check_start(ctl, q0, q, dq, np.diag(HOME_K), np.diag(HOME_D))
+        self._held = np.zeros(7)
+        self._state = state
+
+    def _check_start(self, ctl: Any, q0: np.ndarray, q: np.ndarray, dq: np.ndarray,
+                     Kp: np.ndarray, Kv: np.ndarray) -> None:
+        """RobotFailed, after a last command that holds the arm, unless it is within the
+        start tolerance of q0 and at rest."""
+        c = self.cfg
+        err = float(np.max(np.abs(q0 - q)))
+        if err > c.start_tolerance or np.max(np.abs(dq)) > 10 * REST_SPEED:
+            j = int(np.argmax(np.abs(q0 - q)))
+            ctl.writeOnce(self._finished(Kp @ (q0 - q) - Kv @ dq))
+            raise RobotFailed(
+                f"the arm did not come to rest at q0: after the move and {c.settle_time:g} s "
+                f"at q0 it is {err:.4g} rad from q0 at joint {self.names[j]} (largest speed "
+                f"{np.max(np.abs(dq)):.3g} rad/s; plant.franka.start_tolerance "
+                f"{c.start_tolerance:g} rad). Check that nothing blocks the arm, or raise "
+                "plant.franka.settle_time / start_tolerance")
 
     def _home(self, ctl: Any, q0: np.ndarray, Kp: np.ndarray, Kv: np.ndarray) -> None:
         """Move to q0 and wait there at rest; RobotFailed if it ends outside the tolerance
@@ -380,15 +470,7 @@ class FrankaArm:
             state, _ = ctl.readOnce()
         self._held = integral  # handed to the trial's first ticks, then faded out
         self._home_robot = state.time.to_sec() - t0
-        j = int(np.argmax(np.abs(q0 - q)))
-        if err > c.start_tolerance or np.max(np.abs(dq)) > 10 * REST_SPEED:
-            ctl.writeOnce(self._finished(Kp @ (q0 - q) - Kv @ dq))
-            raise RobotFailed(
-                f"the arm did not come to rest at q0: after the move and {c.settle_time:g} s "
-                f"at q0 it is {err:.4g} rad from q0 at joint {self.names[j]} (largest speed "
-                f"{np.max(np.abs(dq)):.3g} rad/s; plant.franka.start_tolerance "
-                f"{c.start_tolerance:g} rad). Check that nothing blocks the arm, or raise "
-                "plant.franka.settle_time / start_tolerance")
+        self._check_start(ctl, q0, q, dq, Kp, Kv)
         self._state = state
 
     def _finished(self, tau: np.ndarray) -> Any:
