@@ -13,6 +13,12 @@ import numpy as np
 from typing import Any
 
 
+#: Values of `Trial.J_relative_to` (None: a simulated trial, nothing to say).
+J_RELATIVE_TO = ("motion", "stamps")
+#: What is said of every J relative to a start found from the motion (plots, `compare`).
+MOTION_MARK = "relative to a start found from the motion"
+
+
 @dataclass(frozen=True)
 class Trial:
     """The record of one trial (time-major arrays).
@@ -22,7 +28,10 @@ class Trial:
     (N, nv) [N m] (u is the applied input after saturation); y, r, e: (N+1, 2m), e = r - y;
     J = (1/T) integral of ||e1||^2 dt (trapezoid rule); diverged: the state left its bounds
     or became non-finite, and samples after that are NaN. `extra` holds named per-sample
-    series added by outputs (e.g. manipulability, shape (N+1,)).
+    series added by outputs (e.g. manipulability, shape (N+1,)). J_relative_to, for a
+    measured trial: "motion" when the time at which its log was read was found by matching
+    the motion (its J is relative to a start found from the motion, `MOTION_MARK`),
+    "stamps" when it was read at the command's start; None for a simulated trial.
     """
 
     index: int
@@ -39,6 +48,7 @@ class Trial:
     diverged: bool = False
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     phase: str = "tracking"
+    J_relative_to: str | None = None
 
     @property
     def N(self) -> int:

@@ -169,6 +169,34 @@ def test_trial_files_written_by_np_savez_read_back_like_the_ones_written_now(run
                  "--quiet"]) == 0
 
 
+def test_the_mark_of_a_measured_J_is_one_extra_member_and_files_without_it_still_load(
+        run_dir) -> None:
+    """A measured trial's J_relative_to is stored as one more member, beside the arrays
+    and scalars older readers look for (and not an extra_ series, which they would check
+    as one); a file without it (a simulated trial, or written before it existed) reads as
+    None; a value that is not "motion" or "stamps" is a damaged file."""
+    from ilc_pin.store.results import SCALARS, TRIAL_FIELDS
+
+    path = trial_path(run_dir, 1)
+    plain = read_trial(path)
+    assert plain.J_relative_to is None
+    with np.load(path) as z:
+        assert "J_relative_to" not in z.files
+    write_trial(run_dir, replace(plain, J_relative_to="motion"))
+    with np.load(path) as z:
+        members = set(z.files)
+        assert str(z["J_relative_to"]) == "motion"
+    assert members - set(TRIAL_FIELDS + SCALARS) - {k for k in members
+                                                   if k.startswith("extra_")} == {"J_relative_to"}
+    back = read_trial(path)
+    assert back.J_relative_to == "motion" and back.J == plain.J
+    _rewrite(path, J_relative_to=None)  # as a writer before the mark existed
+    assert read_trial(path).J_relative_to is None
+    _rewrite(path, J_relative_to=np.str_("guess"))
+    with pytest.raises(ResultsError, match="J_relative_to is not one of motion, stamps"):
+        read_trial(path)
+
+
 def test_a_fifo_under_a_trials_name_is_never_opened(run_dir) -> None:
     damage("a FIFO", trial_path(run_dir, 3), None)
     for command in (["plot", run_dir], ["run", DATA / "planar_joint.yaml", "--out", run_dir,

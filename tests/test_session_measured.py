@@ -412,3 +412,51 @@ def test_a_delay_found_without_a_given_latency_is_said_once_and_latency_0_silenc
     _, _, outs, _ = lagging_session(tmp_path / "b", capsys, {"start": 0.0, "latency": 0.0},
                                     steps=1)
     assert "note:" not in outs[0]
+
+
+def J_figure_text(directory: Path) -> tuple[str, list[str]]:
+    """The y label and legend entries of the J figure `ilc-pin plot` draws for a folder."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from ilc_pin.plots.figures import figures_for
+
+    fig = figures_for(load_run(directory))["J"]()
+    return fig.axes[0].get_ylabel(), [t.get_text() for t in fig.legends[0].get_texts()]
+
+
+def test_without_stamps_each_trial_file_each_plot_of_J_and_compare_carry_the_mark(
+        tmp_path, capsys):
+    """start: auto on a log without command stamps: every trial file stores
+    J_relative_to = "motion", the J figure's axis label and legend say J is relative to a
+    start found from the motion, and so does `ilc-pin compare`, on the figure and in its
+    printout; with the stamps (start 0, latency given) none of them does."""
+    from ilc_pin.store.results import list_trials, read_trial
+
+    mark = "relative to a start found from the motion"
+    _, _, _, marked = lagging_session(tmp_path / "a", capsys, {}, steps=2)
+    _, _, _, stamped = lagging_session(tmp_path / "b", capsys, {"start": 0.0, "latency": LAG},
+                                       steps=2)
+    for directory, want in ((marked, "motion"), (stamped, "stamps")):
+        files = list_trials(directory)
+        assert len(files) == 2
+        for path in files:
+            with np.load(path) as z:
+                assert str(z["J_relative_to"]) == want
+            assert read_trial(path).J_relative_to == want
+    label, legend = J_figure_text(marked)
+    assert mark in label and any(mark in text for text in legend), (label, legend)
+    label, legend = J_figure_text(stamped)
+    assert mark not in label and not any(mark in text for text in legend), (label, legend)
+    capsys.readouterr()
+    assert main(["compare", str(marked), str(stamped), "--out", str(tmp_path / "fig")]) == 0
+    out = capsys.readouterr().out
+    lines = [line for line in out.splitlines() if mark in line]
+    assert lines == [f"panda_torque_circle ({marked}): J {mark}"], out
+    from ilc_pin.plots.figures import draw_compare
+    from ilc_pin.plots.series import cost_series
+
+    fig = draw_compare([cost_series(load_run(d)) for d in (marked, stamped)], "")
+    texts = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert [mark in t for t in texts[:2]] == [True, False], texts
+    assert mark in fig.axes[0].get_ylabel()

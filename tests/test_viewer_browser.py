@@ -245,6 +245,28 @@ def test_the_three_plots_are_drawn_with_their_series(shown: Shown) -> None:
     assert all(v > 2000 for v in ink.values()), ink
 
 
+def test_the_J_chart_says_when_J_is_relative_to_a_start_found_from_the_motion(
+        made_run: Any, open_page: Any, tmp_path: Path) -> None:
+    """A run whose trial files are marked (measured trials, start found from the motion):
+    the J chart's axis and series are labelled so; the same run unmarked is labelled J."""
+    from dataclasses import replace
+
+    from ilc_pin.store.results import write_trial
+
+    mark = "J (relative to a start found from the motion)"
+    source = made_run("planar_joint")
+    marked = Path(shutil.copytree(source, tmp_path / "marked"))
+    for path in list_trials(marked):
+        write_trial(marked, replace(read_trial(path), J_relative_to="motion"))
+    for run, want in ((marked, mark), (source, "J")):
+        out = viewer.export_html(run, tmp_path / f"{run.name}.html")
+        page = open_page(out.as_uri(), offline=True, size=(1200, 760))
+        browser.wait_ready(page)
+        labels = page.evaluate("() => [ilcViewer.plots.J.axes[1].label, "
+                               "ilcViewer.plots.J.series[1].label]")
+        assert labels == [want, want]
+
+
 def test_the_error_and_command_plots_follow_the_time_cursor(shown: Shown) -> None:
     page = shown.page
     for t in (0.1, 0.4):

@@ -68,6 +68,18 @@ def test_a_trial_is_sent_at_the_page_samples_with_its_tool_path(planar: Path) ->
     assert data["kind"] == "run" and data["output"] == "joint" and data["axes"] == ["joint1", "joint2"]
 
 
+def test_a_trial_whose_J_is_relative_to_a_start_found_from_the_motion_is_sent_so(
+        planar: Path) -> None:
+    """The J chart's label comes from each trial's file (J_relative_to): a measured trial
+    read at a time found from the motion is sent with from_motion, the others without."""
+    t = read_trial(trial_path(planar, 2))
+    write_trial(planar, dataclasses.replace(t, J_relative_to="motion"))
+    write_trial(planar, dataclasses.replace(read_trial(trial_path(planar, 3)),
+                                            J_relative_to="stamps"))
+    assert [s["from_motion"] for s in FolderFeed(planar).trials()] == [False, False, True,
+                                                                        False]
+
+
 def test_a_diverged_trial_holds_its_last_pose_and_its_path_stops(planar: Path) -> None:
     t = read_trial(trial_path(planar, 1))
     q = t.q.copy()

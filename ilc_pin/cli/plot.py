@@ -62,11 +62,16 @@ def plot_sweep_folder(args: argparse.Namespace) -> int:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from ilc_pin.plots import compare_runs
+    from ilc_pin.plots.series import motion_marked, motion_note
     from ilc_pin.store.results import load_run
 
     runs = [load_run(d) for d in args.results]
     paths = compare_runs(runs, Path(args.out) / f"{args.name}.png", args.title, args.svg)
     print(f"wrote {', '.join(map(str, paths))} ({len(runs)} runs)")
+    for run in runs:  # measured trials read at a time found by matching the motion
+        note = motion_note(motion_marked(run), len(run.trials))
+        if note:
+            print(f"{run.name} ({run.directory}): J {note}")
     return 0
 
 

@@ -16,6 +16,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from ilc_pin.store.results import Run
+from ilc_pin.trial import MOTION_MARK
 from ilc_pin.plots import series as S
 from ilc_pin.plots.style import (LIMIT, REFERENCE, TOLERANCE, new_figure, run_style, save, styled,
                                  trial_colors)
@@ -24,6 +25,9 @@ from ilc_pin.plots.style import (LIMIT, REFERENCE, TOLERANCE, new_figure, run_st
 #: comparison (its legend grows with the number of runs).
 PATH_ROWS = 2
 COMPARE_ROWS = 2
+#: The y label of every figure of J (a note follows when J is relative to a start found
+#: from the motion, `series.motion_note`).
+J_LABEL = "J = (1/T) ∫ ||e1||² dt"
 
 
 def _iteration_axis(ax: Axes) -> None:
@@ -48,13 +52,13 @@ def draw_cost(s: S.CostSeries) -> Figure:
             ax.axvspan(a - 0.5, b + 0.5, color=f"C{i % 10}", alpha=0.08, linewidth=0)
             ax.text((a + b) / 2, 0.98, name, transform=ax.get_xaxis_transform(),
                     ha="center", va="top", fontsize=8, color="0.3")
-    _draw_cost_line(ax, s, "J", color="C0")
+    _draw_cost_line(ax, s, f"J ({s.motion})" if s.motion else "J", color="C0")
     if s.tolerance is not None:
         ax.axhline(s.tolerance, label=f"tolerance {s.tolerance:.3g}", **TOLERANCE)
     if s.diverged.any():
         ax.plot([], [], "x", color="C0", markeredgewidth=2, label="diverged (J not finite)")
     ax.set_title(s.status, loc="left")
-    ax.set_ylabel("J = (1/T) ∫ ||e1||² dt")
+    ax.set_ylabel(J_LABEL + (f"\n({s.motion})" if s.motion else ""))
     _iteration_axis(ax)
     _legend_below(fig, ax)
     return fig
@@ -222,7 +226,8 @@ def draw_compare(runs: Sequence[S.CostSeries], title: str) -> Figure:
     fig, axes = new_figure(1, title=title, size_rows=COMPARE_ROWS)
     ax = axes[0, 0]
     for i, s in enumerate(runs):
-        label = f"{s.name}: {s.stop_reason}, {len(s.J) - 1} it."
+        label = f"{s.name}: {s.stop_reason}, {len(s.J) - 1} it." + (
+            f" (J {s.motion})" if s.motion else "")
         if len(s.J) == 1 and np.isfinite(s.J[0]):  # e.g. feedback only: a baseline
             ax.axhline(s.J[0], label=label, linewidth=1.0, **run_style(i))
         _draw_cost_line(ax, s, "" if len(s.J) == 1 else label, **run_style(i))
@@ -230,7 +235,8 @@ def draw_compare(runs: Sequence[S.CostSeries], title: str) -> Figure:
         ax.axhline(tol, label=f"tolerance {tol:.3g}", **TOLERANCE)
     if any(s.diverged.any() for s in runs):
         ax.plot([], [], "x", color="0.3", markeredgewidth=2, label="diverged (J not finite)")
-    ax.set_ylabel("J = (1/T) ∫ ||e1||² dt")
+    marked = any(s.motion for s in runs)
+    ax.set_ylabel(J_LABEL + (f"\n(marked runs: {MOTION_MARK})" if marked else ""))
     _iteration_axis(ax)
     handles, labels = ax.get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncols=2 if len(labels) > 3 else 1)

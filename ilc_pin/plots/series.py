@@ -16,6 +16,7 @@ import numpy as np
 
 from ilc_pin.errors import IlcError, ResultsError
 from ilc_pin.store.results import Run
+from ilc_pin.trial import MOTION_MARK
 
 log = logging.getLogger(__name__)
 
@@ -109,10 +110,32 @@ def key_trials(run: Run) -> list[tuple[str, int]]:
 
 # ---- J per iteration -----------------------------------------------------------------
 
+def motion_marked(run: Run) -> list[int]:
+    """The trials whose J is relative to a start found from the motion (measured trials
+    read at a time found by matching the motion): their files' J_relative_to, else, for
+    files written before it existed, summary.json's."""
+    listed = run.summary.get("J_relative_to") if isinstance(run.summary, dict) else None
+    listed = listed if isinstance(listed, list) else []
+    marks = [t.J_relative_to if t.J_relative_to is not None
+             else (listed[i] if i < len(listed) else None) for i, t in enumerate(run.trials)]
+    return [i for i, mark in enumerate(marks) if mark == "motion"]
+
+
+def motion_note(marked: Sequence[int], K: int) -> str:
+    """What a figure says of J when trials `marked` of K are relative to a start found
+    from the motion: "" (none), MOTION_MARK (all), else which trials."""
+    if not marked:
+        return ""
+    if len(marked) == K:
+        return MOTION_MARK
+    return f"{MOTION_MARK} in trials {', '.join(map(str, marked))}"
+
+
 @dataclass(frozen=True)
 class CostSeries:
     """J per trial. iteration, J, diverged: shape (K,); J is NaN for a diverged trial.
-    phases: contiguous (name, first, last) trial spans."""
+    phases: contiguous (name, first, last) trial spans. motion: what is said of J when
+    trials are relative to a start found from the motion (`motion_note`; "" if none)."""
 
     name: str
     iteration: np.ndarray
@@ -122,6 +145,7 @@ class CostSeries:
     stop_reason: str
     status: str
     phases: list[tuple[str, int, int]]
+    motion: str = ""
 
 
 def phase_spans(phases: Sequence[str]) -> list[tuple[str, int, int]]:
@@ -165,7 +189,8 @@ def cost_series(run: Run) -> CostSeries:
     diverged = np.array([t.diverged or not np.isfinite(t.J) for t in run.trials])
     reason, status = stop_status(run)
     return CostSeries(run.name, np.arange(len(J)), J, diverged, _tolerance(run.config), reason,
-                      status, phase_spans([t.phase for t in run.trials]))
+                      status, phase_spans([t.phase for t in run.trials]),
+                      motion_note(motion_marked(run), len(J)))
 
 
 # ---- errors, joints, task path, manipulability ---------------------------------------

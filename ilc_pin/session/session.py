@@ -72,7 +72,7 @@ from ilc_pin.sim.channel import Channel, robot_gains
 from ilc_pin.store import results
 from ilc_pin.store.linearization_cache import LinearizationCache
 from ilc_pin.store.lock import folder_lock
-from ilc_pin.trial import Trial
+from ilc_pin.trial import MOTION_MARK, Trial
 
 __all__ = ["FORMAT", "SESSION_FILE", "Session", "SessionError", "StepResult", "load_session",
            "recover"]
@@ -158,7 +158,7 @@ class StepResult:
 
 
 #: The mark on every J relative to a start found from the motion (`Alignment.start_from_motion`).
-MARK = " relative to a start found from the motion"
+MARK = " " + MOTION_MARK
 #: Said once per session, at the first trial so marked.
 START_HINT = (
     "J is relative to a start found from the motion: the log does not say when the command "
@@ -706,7 +706,7 @@ class Session:
                               "file": str(measured) if isinstance(measured, (str, Path))
                               else None},
                  "alignment": align_dict,
-                 "J_relative_to": "motion" if align_dict.get("start_from_motion") else "stamps",
+                 "J_relative_to": trial.J_relative_to,
                  "start_error": {"rad": err, "joint": self.names[j]}}
         copy = None
         if isinstance(measured, (str, Path)):

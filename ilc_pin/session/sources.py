@@ -22,7 +22,7 @@ P u_ff + u_fb, and y, r, e, J as usual.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
@@ -68,12 +68,16 @@ class MeasuredTrials:
               command_t0: float | None = None, q_pred: np.ndarray | None = None
               ) -> tuple[Trial, Any]:
         """(Trial, Alignment) of a log of the trial that played u_ff; q_pred: the learner's
-        prediction of its motion (N+1, nv), against which the log's delay is estimated."""
+        prediction of its motion (N+1, nv), against which the log's delay is estimated.
+        The trial's J_relative_to says whether the log was read at a time found from the
+        motion ("motion") or at the command's start ("stamps")."""
         from ilc_pin.io.alignment import align
 
         q, v, u_log, alignment = align(log, self.t, self.q_ref, self.measurement,
                                        command_t0=command_t0, q_pred=q_pred)
-        return self.from_states(index, u_ff, q, v, u_log, phase), alignment
+        trial = self.from_states(index, u_ff, q, v, u_log, phase)
+        mark = "motion" if alignment.start_from_motion else "stamps"
+        return replace(trial, J_relative_to=mark), alignment
 
     def from_states(self, index: int, u_ff: np.ndarray, q: np.ndarray, v: np.ndarray,
                     u_log: np.ndarray | None = None, phase: str = "tracking") -> Trial:

@@ -6,8 +6,10 @@ Layout of a result folder:
     DIR/summary.json           {"iterations", "J", "stop_reason", "converged", ...}
     DIR/trials/trial_0000.npz  one file per trial (NumPy .npz), arrays:
         t (N+1,) [s], q (N+1, nq), v (N+1, nv), u_ff, u_fb, u (N, nv),
-        y, r, e (N+1, 2m), J (), diverged (), phase (), index (), and extra_<name>
-        per-sample series
+        y, r, e (N+1, 2m), J (), diverged (), phase (), index (), extra_<name>
+        per-sample series, and for a measured trial J_relative_to () ("motion": its J is
+        relative to a start found from the motion; "stamps"; absent in a simulated trial
+        and in files written before it existed, which readers skip)
     DIR/.lock                  the writer's lock (`lock.folder_lock`)
 
 `summary.json` is rewritten after every trial ("stop_reason": "running" until the run ends,
@@ -40,7 +42,7 @@ from ilc_pin.safe_fs import write_failure
 from ilc_pin.errors import ResultsError
 from ilc_pin.store.npz import npz_bytes
 from ilc_pin.config.safe_yaml import dump_yaml
-from ilc_pin.trial import Trial
+from ilc_pin.trial import J_RELATIVE_TO, Trial
 from ilc_pin.store.writer import Writer
 
 log = logging.getLogger(__name__)
@@ -105,6 +107,8 @@ def write_trial(directory: Path, trial: Trial, writer: Writer | None = None) -> 
     arrays |= {f"extra_{k}": v for k, v in trial.extra.items()}
     arrays |= {"J": np.float64(trial.J), "diverged": np.bool_(trial.diverged),
                "phase": np.str_(trial.phase), "index": np.int64(trial.index)}
+    if trial.J_relative_to is not None:  # a member older readers do not look for
+        arrays["J_relative_to"] = np.str_(trial.J_relative_to)
     data = npz_bytes(arrays)
     return atomic_write(trial_path(directory, trial.index), lambda f: f.write(data), ".npz",
                         writer, directory)
@@ -314,6 +318,7 @@ def _load(path: Path) -> Trial:
                 raise ValueError(f"its arrays {', '.join(bad)} are not numbers")
             extra = {k[len("extra_"):]: z[k] for k in z.files if k.startswith("extra_")}
             scalars = {k: z[k] for k in SCALARS}
+            mark = z["J_relative_to"] if "J_relative_to" in z.files else None
     except ValueError as exc:
         raise damaged(path, str(exc)) from exc
     # np.load of a damaged file raises whatever its decoders meet (BadZipFile, EOFError,
@@ -325,9 +330,12 @@ def _load(path: Path) -> Trial:
             or scalars["index"].dtype.kind not in "iu" or scalars["J"].dtype.kind != "f":
         raise damaged(path, "its J, diverged, phase or index is not a single value of the "
                       "right type")
+    if mark is not None and (mark.shape != () or mark.dtype.kind != "U"
+                             or str(mark) not in J_RELATIVE_TO):
+        raise damaged(path, f"its J_relative_to is not one of {', '.join(J_RELATIVE_TO)}")
     return Trial(int(scalars["index"]), *(np.asarray(a, float) for a in fields),
                  J=float(scalars["J"]), diverged=bool(scalars["diverged"]), extra=extra,
-                 phase=str(scalars["phase"]))
+                 phase=str(scalars["phase"]), J_relative_to=None if mark is None else str(mark))
 
 
 def _inconsistency(t: Trial, index: int | None) -> str | None:

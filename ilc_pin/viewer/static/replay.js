@@ -31,6 +31,7 @@
   var trials = [];      // decoded trials, by position (index == position)
   function decode(t) {
     return { index: t.index, J: t.J, diverged: t.diverged, phase: t.phase, probe: t.probe,
+             fromMotion: t.from_motion,
              finite: t.finite, q: f32(t.q), path: f32(t.path), e: f32(t.e), u: f32(t.u),
              arrived: performance.now() };
   }
@@ -288,14 +289,19 @@
     });
     return [x, J, tol, probe, shown];
   }
+  // a measured J read at a time found by matching the motion says so (trial.MOTION_MARK)
+  var MOTION_MARK = "relative to a start found from the motion";
+  function jLabel() {
+    return trials.some(function (t) { return t && t.fromMotion; }) ? "J (" + MOTION_MARK + ")" : "J";
+  }
   function drawJ() {
     var series = [{ label: "trial" },
-      { label: "J", stroke: "#333", width: 1.5, points: { show: true, size: 5 } },
+      { label: jLabel(), stroke: "#333", width: 1.5, points: { show: true, size: 5 } },
       { label: "tolerance", stroke: "#1a9e40", dash: [6, 4], width: 1.5, points: { show: false } },
       { label: "probe", stroke: "transparent", points: { show: true, size: 9, stroke: "#e8a33d", fill: "#e8a33d" } },
       { label: "shown", stroke: "transparent", points: { show: true, size: 11, stroke: CURSOR, fill: "#fff", width: 2 } }];
     make("J", { title: "J per trial (log scale)", scales: { x: { time: false }, y: { distr: 3 } }, legend: { live: false },
-                series: series, axes: [{ label: "trial", incrs: [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000] }, { label: "J", size: 60,
+                series: series, axes: [{ label: "trial", incrs: [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000] }, { label: jLabel(), size: 60,
                 values: function (u, vals) { return vals.map(function (v) { return v === null ? "" : Number(v).toExponential(0); }); } }],
                 hooks: { draw: [cursorHook(function () { return S.chosen[S.pos]; })] } }, jData());
   }
