@@ -81,21 +81,94 @@ def reference_states(exp: Experiment, newton_steps: int = 3) -> tuple[np.ndarray
     return follow(out, r, exp.runner.q0, exp.config.time.dt, newton_steps)
 
 
+#: Exact norm-optimal updates at most, and the J below tolerance times this, with which
+#: the learner's model finds the joint path a redundant arm follows the reference along.
+FOLLOW_UPDATES, FOLLOW_J = 3, 0.1
+
+
 def reference_trial(exp: Experiment) -> Trial:
-    """A trial that follows the reference: its states, the learner's inverse-dynamics
-    feedforward u_k = M(q_k) a_k + n(q_k, v_k), a_k = (v_{k+1} - v_k) / dT, no feedback."""
+    """A trial of the learner's model that follows the reference, with u_ff the
+    feedforward that makes its closed loop follow it (the fixed point u* of learning).
+
+    A task-space output with more joints than coordinates (a redundant arm) does not fix
+    the joint path: the closed loop's null-space motion (the task PD's posture and joint
+    damping terms) decides it, and it can lie far from the least-norm path (SO-100's wrist
+    roll: 1.4 rad). There, with a norm-optimal update to learn with, the states are the
+    learner's model's own trial after exact norm-optimal updates on itself from the first
+    trial's feedforward (`followed_trial`), the path its learning converges to. Otherwise
+    (`reference_states`): the learner's inverse dynamics along the states, minus what the
+    feedback gives there (velocity damping, posture terms: not zero on the reference),
+    through the input gain P: P u_k = M(q_k) a_k + n(q_k, v_k) - u_fb,k, a_k = (v_{k+1} -
+    v_k) / dT."""
+    out = exp.output
+    if not isinstance(out, JointOutput) and exp.learner.nv > out.m:
+        followed = followed_trial(exp)
+        if followed is not None:
+            return followed
     q, v = reference_states(exp)
     dt, robot = exp.config.time.dt, exp.robot
     a = np.diff(v, axis=0) / dt
     if exp.config.plant.type != "kinematic":
-        u_ff = np.array([robot.M(qk) @ ak + robot.n(qk, vk) for qk, vk, ak in zip(q, v, a)])
+        tau = np.array([robot.M(qk) @ ak + robot.n(qk, vk) for qk, vk, ak in zip(q, v, a)])
     else:
-        u_ff = a
-    lim = exp.runner.u_limit
-    u = u_ff if lim is None else np.clip(u_ff, -lim, lim)
+        tau = a
     y = exp.output.measure_all(q, v)
     e = exp.runner.r - y
-    return Trial(0, exp.runner.t, q, v, u_ff, np.zeros_like(u_ff), u, y, exp.runner.r, e, 0.0)
+    u_fb = feedback_along(exp, q, v)
+    P = exp.learner.input_gain
+    u_ff = tau - u_fb if P is None else np.linalg.solve(P, (tau - u_fb).T).T
+    lim = exp.runner.u_limit
+    u = tau if lim is None else np.clip(tau, -lim, lim)
+    return Trial(0, exp.runner.t, q, v, u_ff, u_fb, u, y, exp.runner.r, e, 0.0)
+
+
+def feedback_along(exp: Experiment, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The learner's feedback u_fb,k at states q (N+1, nq), v (N+1, nv) of a trial that
+    follows the reference, shape (N, nv)."""
+    learner, r = exp.learner, exp.runner.r
+    fb, out = learner.feedback, learner.output
+    N = len(q) - 1
+    if fb is None:
+        return np.zeros((N, learner.nv))
+    law = fb.linear()
+    if law is not None:  # u_fb = K e or K v
+        K, on = law
+        return (r[:N] - out.measure_all(q[:N], v[:N]) if on == "e" else v[:N]) @ K.T
+    rows = []
+    for k in range(N):  # the output map first: the task PD reads its J and q
+        rows.append(fb(r[k] - out.measure(q[k], v[k]), v[k]))
+    return np.array(rows, float).reshape(N, learner.nv)
+
+
+def followed_trial(exp: Experiment) -> Trial | None:
+    """The learner's model's trial after up to FOLLOW_UPDATES exact norm-optimal updates
+    on itself (the first norm-optimal update's weights, linearized along each model
+    trial) from the first trial's feedforward, stopping below FOLLOW_J times the
+    tolerance; None without a norm-optimal update, or if the model's learning fails."""
+    from ilc_pin.errors import LinearizationError
+    from ilc_pin.learning.prediction import model_runner
+
+    found = [u for phase in exp.loop.phases for u in phase.updates if isinstance(u, NormOptimal)]
+    if not found:
+        return None
+    learn = NormOptimal(exp.learner, found[0].Q, found[0].R, found[0].S, found[0].solver)
+    stop = exp.config.stop
+    model = model_runner(exp.learner, exp.runner, stop.state_limit)
+    u_ff0 = exp.loop.u_ff0 if exp.loop.u_ff0 is not None else np.zeros(
+        (exp.config.time.N, exp.learner.nv))
+    try:
+        with np.errstate(all="ignore"):
+            trial = model.run(0, u_ff0)
+            for i in range(FOLLOW_UPDATES):
+                if trial.diverged or trial.J < FOLLOW_J * stop.tolerance:
+                    break
+                new = model.run(i + 1, trial.u_ff + learn.delta(trial))
+                if new.diverged or not new.J < trial.J:
+                    break
+                trial = new
+    except (LinearizationError, np.linalg.LinAlgError):
+        return None
+    return None if trial.diverged else trial
 
 
 def local_gain(update: Update, trial: Trial) -> np.ndarray | None:
@@ -176,11 +249,14 @@ def condition_11(updates: list[Update], trial: Trial, exp: Experiment) -> np.nda
 def check(exp: Experiment, max_lifted: int = MAX_LIFTED) -> list[PhaseCheck]:
     """The predictions for every phase of the experiment (see the module docstring)."""
     trial = reference_trial(exp)
-    lin = Linearizer(exp.learner).along(trial.q, trial.v, trial.u, trial.u_ff)
+    P = exp.learner.input_gain
+    command = (trial.u_ff if P is None else trial.u_ff @ P.T) + trial.u_fb
+    lin = Linearizer(exp.learner).along(trial.q, trial.v, trial.u, command)
     stop = exp.config.stop
     u_ff0 = exp.loop.u_ff0 if exp.loop.u_ff0 is not None else np.zeros_like(trial.u_ff)
     du: np.ndarray | None = (u_ff0 - trial.u_ff).ravel()  # input error entering a phase
-    clipped = int(np.count_nonzero(np.any(trial.u != trial.u_ff, axis=1)))
+    lim = exp.runner.u_limit
+    clipped = 0 if lim is None else int(np.count_nonzero(np.any(np.abs(command) > lim, axis=1)))
     budget, J_run0 = stop.max_iterations, None
     out = []
     for phase in exp.loop.phases:

@@ -161,3 +161,43 @@ def test_a_phase_with_fixed_updates_hands_its_predicted_error_to_the_next_phase(
     assert len(first.J_pred) == 5 and first.converges and "runs its 4 iterations" in first.verdict
     assert second.J_pred[0] == pytest.approx(first.J_pred[-1], rel=1e-12)
     assert len(second.J_pred) == 50 - 4 + 1  # max_iterations counts the updates of both
+
+
+TEMPLATES = ROOT / "configs" / "templates"
+
+
+def template_config(robot: str, space: str = "task_circle", max_iterations: int = 3):
+    data = config_data(TEMPLATES / f"{space}.yaml")
+    data["robot"]["source"] = robot
+    data["stop"]["max_iterations"] = max_iterations
+    return config(data, TEMPLATES)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ["so100", "ur5", "panda"])
+def test_the_task_template_check_predicts_the_runs_first_J_and_its_verdict(robot,
+                                                                          tmp_path) -> None:
+    """Issue 22, point 5: on SO-100 check predicted J_0 = 0.104 m^2 and divergence, the
+    run converges in 2 trials from J_0 = 2.6e-5. The redundant arm's joint path is the
+    one its closed loop follows (its wrist roll 1.4 rad off the least-norm path), and u*
+    includes what the feedback gives on the reference. Measured: predicted J_0 within 7 %
+    of the run's on SO-100, UR5 and Panda (at most 3 trials here)."""
+    cfg = template_config(robot)
+    [result] = check(build_experiment(cfg))
+    summary = build_experiment(cfg).loop.run(tmp_path, cfg.resolved())
+    assert result.J_pred[0] == pytest.approx(summary["J"][0], rel=0.15), result.verdict
+    assert result.converges is (summary["stop_reason"] == "converged") is True, result.verdict
+
+
+def test_the_reference_feedforward_makes_the_models_closed_loop_follow_the_reference() -> None:
+    """u* = inverse dynamics minus the feedback on the reference (the task PD's joint
+    damping -Kd v is not zero there): the learner's model with u* tracks the UR5 task
+    circle (wrist locked, no redundancy) to J far below the tolerance 1e-6 m^2 (measured
+    5.2e-9; u* without the feedback term gave 4.7e-4, u_ff = 0 gives 3.2e-3)."""
+    from ilc_pin.learning.prediction import model_runner
+
+    exp = build_experiment(load_config(ROOT / "configs" / "ur5_task_circle.yaml"))
+    trial = reference_trial(exp)
+    assert np.abs(trial.u_fb).max() > 0.1  # [N m] the damping on the reference
+    model = model_runner(exp.learner, exp.runner, exp.config.stop.state_limit)
+    assert model.run(0, trial.u_ff).J < 1e-8
