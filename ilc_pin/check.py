@@ -67,9 +67,10 @@ class PhaseCheck:
 
 def reference_states(exp: Experiment, newton_steps: int = 3) -> tuple[np.ndarray, np.ndarray]:
     """Joint states q (N+1, nq), v (N+1, nv) that follow the reference: r itself in joint
-    space (joint angles made configurations); in task space by differential inverse kinematics from q0: q_k predicted from
-    q_{k-1} + dT v_{k-1}, corrected by Newton steps q += J^+ (r1_k - p(q)), and the
-    least-norm velocity v_k = J(q_k)^+ r2_k (J = the position rows of G)."""
+    space (joint angles made configurations); in task space by differential inverse
+    kinematics from q0: q_k predicted from q_{k-1} + dT v_{k-1}, corrected by Newton steps
+    q += J^+ (r1_k - p(q)), and the least-norm velocity v_k = J(q_k)^+ r2_k (J = the
+    position rows of G)."""
     r, out = exp.runner.r, exp.output
     m = out.m
     robot = getattr(exp, "robot", None)

@@ -83,8 +83,8 @@ def test_run_learns_from_an_external_robot_object_and_writes_a_session_folder(
 def test_an_external_run_without_command_stamps_marks_every_J_and_says_why_once(
         configs, tmp_path, capsys, caplog) -> None:
     """The robot's logs do not say when the command started: every progress line, the
-    final line and summary.json say the J is relative to a start found from the motion;
-    the note on command stamps and measurement.latency comes once."""
+    final line, summary.json and each trial file say the J is relative to a start found
+    from the motion; the note on command stamps and measurement.latency comes once."""
     out = tmp_path / "run"
     path = configs(object_plant(tmp_path, stamps=False), max_iterations=2)
     assert main(["run", str(path), "--out", str(out)]) == 0
@@ -95,6 +95,9 @@ def test_an_external_run_without_command_stamps_marks_every_J_and_says_why_once(
     final = captured.out.splitlines()[-1]
     assert final.startswith("max_iterations after 2 iterations: J = ") and mark in final
     assert summary(out)["J_relative_to"] == ["motion"] * 3
+    from ilc_pin.store.results import list_trials, read_trial
+
+    assert [read_trial(p).J_relative_to for p in list_trials(out)] == ["motion"] * 3
     notes = [r.getMessage() for r in caplog.records
              if "J is relative to a start found from the motion" in r.getMessage()]
     assert len(notes) == 1 and "measurement.latency" in notes[0]

@@ -166,6 +166,35 @@ def test_the_cost_series_is_J_of_every_trial_with_the_tolerance_and_stop_reason(
     assert s.stop_reason == "converged" and s.status.startswith("converged after 27")
 
 
+def test_J_of_a_session_written_before_trial_files_held_the_mark_is_marked_from_its_summary(
+        joint_dir: Path, tmp_path: Path) -> None:
+    """Trial files without J_relative_to (written before it existed): the marks come from
+    summary.json's J_relative_to; a trial file's own mark comes first; only the marked
+    trials are named, and a run without marks says nothing."""
+    import json
+    from dataclasses import replace
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from ilc_pin.plots.figures import draw_cost
+    from ilc_pin.plots.series import cost_series
+
+    assert cost_series(load_run(joint_dir)).motion == ""
+    old = tmp_path / "old"
+    shutil.copytree(joint_dir, old)
+    summary = json.loads((old / "summary.json").read_text())
+    K = len(summary["J"])
+    write_json(old / "summary.json", summary | {"J_relative_to": ["motion", "stamps"]
+                                                + ["stamps"] * (K - 2)})
+    run = load_run(old)
+    write_trial(old, replace(run.trials[2], J_relative_to="motion"))
+    s = cost_series(load_run(old))
+    mark = "relative to a start found from the motion"
+    assert s.motion == f"{mark} in trials 0, 2"
+    assert draw_cost(s).axes[0].get_ylabel().endswith(f"({mark} in trials 0, 2)")
+
+
 def test_the_error_series_is_the_position_error_of_the_chosen_trials(joint_dir: Path) -> None:
     from ilc_pin.plots.series import error_series
 
