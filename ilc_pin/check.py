@@ -1,6 +1,10 @@
 """Convergence check before any trial, along the reference trajectory (`ilc-pin check`).
 
-Predictions from the learner's model only (never the plant's):
+Predictions from the learner's model only (never the plant's), linearized along states
+that follow the reference with the feedforward u* that makes the learner's closed loop
+follow them (`reference_trial`: the reference in joint space, inverse kinematics in task
+space, and for a redundant arm the joint path the learner's model itself learns to follow
+it along):
 
 1. The paper's condition (11): rho_k = ||I - L_k G(x_k) Phi(x_k)||_2 <= rho < 1 for all
    k, with L_k the sum of the phase's operator gains and Phi = dT B (section 5.1).
