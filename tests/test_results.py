@@ -560,3 +560,24 @@ def test_a_refused_run_prints_no_writing_line_before_its_error(run_dir) -> None:
     out = cli("run", str(run_dir / "config.yaml"), "--out", str(run_dir))
     assert out.returncode == 2 and "already holds" in out.stderr
     assert not [line for line in out.stdout.splitlines() if line.startswith("writing ")]
+
+
+def test_resume_accepts_a_folder_written_before_a_config_key_existed(tmp_path, write_config,
+                                                                     capsys) -> None:
+    data = paper_config("ex1b_law2b", stop={"max_iterations": 5})
+    out = tmp_path / "run"
+    assert main(["run", str(write_config(data)), "--out", str(out), "--quiet"]) == 0
+    for i in (4, 5):
+        trial_path(out, i).unlink()
+    # as an earlier version wrote it: without measurement.latency (added since)
+    stored = yaml.safe_load((out / "config.yaml").read_text())
+    assert "latency" in stored["measurement"] and stored["measurement"].pop("latency") is None
+    (out / "config.yaml").write_text(yaml.safe_dump(stored, sort_keys=False))
+    assert main(["run", str(write_config(data)), "--out", str(out), "--resume"]) == 0, \
+        capsys.readouterr().err
+    # a value it has is still compared: the same folder with another latency is refused
+    stored["measurement"]["latency"] = 0.004
+    (out / "config.yaml").write_text(yaml.safe_dump(stored, sort_keys=False))
+    trial_path(out, 5).unlink()
+    assert main(["run", str(write_config(data)), "--out", str(out), "--resume"]) == 2
+    assert "measurement.latency: 0.004 -> null" in one_paragraph(capsys.readouterr().err)

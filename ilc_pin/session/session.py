@@ -429,6 +429,8 @@ class Session:
                                "restore the session's config.yaml, or start a new session in "
                                "another folder")
         if stored != self.resolved:
+            stored = results.with_new_defaults(stored)  # keys added since it was written
+        if stored != self.resolved:
             diff = sorted(k for k in set(stored) | set(self.resolved)
                           if stored.get(k) != self.resolved.get(k))
             sets = ""

@@ -453,10 +453,32 @@ def summary_mismatch(summary: dict[str, Any], J: list[float],
     return None
 
 
+def with_new_defaults(stored: Any) -> Any:
+    """A resolved config written by an earlier version, resolved again by this one: keys
+    added since then (e.g. `measurement.latency`) get their defaults, so that a folder
+    written before they existed still resumes; every value it has is kept. The stored
+    data as it is when it no longer validates (the comparison then shows why)."""
+    from ilc_pin.config.sections import parse_config
+    from ilc_pin.errors import ConfigError
+
+    if not isinstance(stored, dict):
+        return stored
+    try:
+        again = parse_config(stored).resolved()
+    except (ConfigError, ValueError, TypeError):
+        return stored
+    if "chosen" not in stored:
+        again.pop("chosen", None)
+    return again
+
+
 def config_changes(old: Any, new: Any, path: str = "", limit: int = 8) -> list[str]:
     """The differences between two resolved configs as "dotted.path: old -> new" (at most
     `limit`, then "... and k more"). The `chosen` record (what `auto` became) is compared
-    only when both have it: a folder written before it existed still resumes."""
+    only when both have it: a folder written before it existed still resumes; keys added
+    to the config since `old` was written count with their defaults (`with_new_defaults`)."""
+    if not path and old != new:
+        old = with_new_defaults(old)
     if isinstance(old, dict) and isinstance(new, dict) and ("chosen" in old) != ("chosen" in new):
         old, new = ({k: v for k, v in d.items() if k != "chosen"} for d in (old, new))
     found: list[str] = []
