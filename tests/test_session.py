@@ -97,6 +97,27 @@ def test_a_session_of_another_config_is_refused_unchanged(tmp_path):
     assert snapshot(session) == before
 
 
+def test_a_session_written_before_a_config_key_existed_goes_on(tmp_path):
+    import hashlib
+
+    cfg = config_file(tmp_path, "ur5_position_circle")
+    session = tmp_path / "s"
+    assert cli("step", cfg, "--session", session).returncode == 0
+    # as an earlier version wrote it: config.yaml without measurement.latency (added since),
+    # its hash recorded as that version recorded it
+    stored = yaml.safe_load((session / "config.yaml").read_text())
+    assert "latency" in stored["measurement"]
+    del stored["measurement"]["latency"]
+    text = yaml.safe_dump(stored, sort_keys=False).encode()
+    (session / "config.yaml").write_bytes(text)
+    state = json.loads((session / "session.json").read_text())
+    state["config_sha256"] = hashlib.sha256(text).hexdigest()
+    (session / "session.json").write_text(json.dumps(state))
+    out = cli("step", cfg, "--session", session)
+    assert out.returncode == 0, out.stderr
+    assert "the command for trial 0 is pending" in out.stdout
+
+
 def test_a_run_folder_is_not_a_session(tmp_path):
     cfg = config_file(tmp_path, "ur5_position_circle", time={"dt": 0.001, "T": 0.2},
                       stop={"max_iterations": 0})
