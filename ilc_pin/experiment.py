@@ -19,7 +19,8 @@ from ilc_pin.model.gains import gain_matrix, vector
 from ilc_pin.sim.channel import (Channel, check_channel, gravity_removed, learner_servo,
                                  plant_servo, without_gravity)
 from ilc_pin.sim.conditions import build_conditions
-from ilc_pin.config.sections import (Config, Gain, GradientCfg, NormOptimalCfg, RedundancyCfg, SecondOrderServoCfg, UpdateCfg)
+from ilc_pin.config.sections import (Config, Gain, GradientCfg, ModelFreeCfg, NormOptimalCfg,
+                                     RedundancyCfg, SecondOrderServoCfg, UpdateCfg)
 from ilc_pin.errors import ConfigError, LinearizationError
 from ilc_pin.sim.feedback import PD, Feedback, NoFeedback, TaskPD, VelocityDamping
 from ilc_pin.learning import ConstantGain, LawUpdate, LearnerModel, Pseudoinverse, SteepestDescent
@@ -227,6 +228,39 @@ def _gradient(u: GradientCfg, path: str, learner: LearnerModel, cfg: Config | No
     return update
 
 
+def _model_free(u: ModelFreeCfg, path: str, learner: LearnerModel) -> Update:
+    """Model-free gradient ILC (learning/model_free.py): the probe's scale S per joint."""
+    from ilc_pin.learning.model_free import ModelFreeGradient
+
+    nv, m = learner.nv, learner.output.m
+    if not isinstance(learner.output, (JointOutput, AngleOutput)) or m != nv:
+        raise ConfigError(f"'{path}': model_free_gradient plays each joint's time-reversed "
+                          "error into that joint's input, so it needs a joint-space output "
+                          f"(output.type: joint, {nv} outputs for {nv} joints); here the "
+                          f"output has {m} coordinates. Use output.type: joint, or a "
+                          "model-based law (norm_optimal, gradient) for task-space outputs")
+    if u.probe_scale != "auto":
+        scale = _per_joint(u.probe_scale, nv, f"{path}.probe_scale")
+    elif learner.input_gain is not None:  # position channel: the signal is a joint offset
+        scale = np.ones(nv)
+    else:
+        K = getattr(learner.feedback, "K", None)
+        if K is None or K.shape != (nv, 2 * m) or not np.all(np.diag(K[:, :m]) > 0):
+            raise ConfigError(f"'{path}.probe_scale': auto takes the joint PD feedback's Kp "
+                              "(feedback.type: pd with Kp > 0) on the torque channel; this "
+                              "config has none, so give probe_scale [N m/rad], a number or "
+                              "one per joint (about the joint stiffness, so that a probe moves "
+                              "each joint by about its error)")
+        scale = np.diag(K[:, :m]).copy()
+    weights = _per_joint(u.weights, m, f"{path}.weights")
+    return ModelFreeGradient(scale, weights, u.step, u.baseline)
+
+
+def _per_joint(value: float | list[float], n: int, path: str) -> np.ndarray:
+    """One number for every joint, or one per joint (n values), as an array (n,)."""
+    return np.full(n, float(value)) if isinstance(value, (int, float)) else vector(value, n, path)
+
+
 def _constrained(u: NormOptimalCfg, path: str, learner: LearnerModel, Q: np.ndarray,
                  R: np.ndarray, S: np.ndarray, robot: Robot | None,
                  reference: np.ndarray | None) -> NormOptimal:
@@ -248,7 +282,7 @@ def _constrained(u: NormOptimalCfg, path: str, learner: LearnerModel, Q: np.ndar
     return ConstrainedNormOptimal(learner, Q, R, S, bounds)
 
 
-def build_update(u: UpdateCfg | NormOptimalCfg | GradientCfg, path: str, learner: LearnerModel,
+def build_update(u: UpdateCfg | NormOptimalCfg | GradientCfg | ModelFreeCfg, path: str, learner: LearnerModel,
                  boundary: str, q0: np.ndarray, cfg: Config | None = None,
                  freeze: Callable[[NormOptimal, str, int], None] | None = None,
                  robot: Robot | None = None, reference: np.ndarray | None = None) -> Update:
@@ -256,6 +290,8 @@ def build_update(u: UpdateCfg | NormOptimalCfg | GradientCfg, path: str, learner
     URDF whose limits `constraints` default to; reference: its samples (N+1, 2m), which
     the constraints are checked against."""
     nv, ny = learner.nv, learner.output.ny
+    if isinstance(u, ModelFreeCfg):
+        return _model_free(u, path, learner)
     if isinstance(u, GradientCfg):
         return _gradient(u, path, learner, cfg, freeze)
     if isinstance(u, NormOptimalCfg):
@@ -366,6 +402,11 @@ def build_phases(cfg: Config, learner: LearnerModel, q0: np.ndarray,
             ups = list(ups) + [build_redundancy(p.redundancy, f"learning.phases[{j}].redundancy",
                                                 learner)]
         phases.append(Phase(p.name, ups, p.iterations))
+    for j, p in enumerate(phases):
+        if sum(type(u).__name__ == "ModelFreeGradient" for u in p.updates) > 1:
+            raise ConfigError(f"'learning' (phase '{p.name}'): at most one model_free_gradient "
+                              "update per phase (each plays its own probe trials); remove "
+                              "the others")
     names = [p.name for p in phases]
     if len(set(names)) != len(names):
         raise ConfigError(f"'learning.phases': names must be unique, got {names}")

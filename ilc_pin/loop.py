@@ -6,6 +6,10 @@ A run is a sequence of phases (default: one "tracking" phase). A phase either ru
 is below tolerance or for a fixed number of updates (e.g. the paper's redundancy
 optimisation, Example 2B); then the next phase starts. Every finished trial is written to
 disk before the next starts, so `resume` continues exactly where an interrupted run was.
+
+A phase whose updates include a model-free one (`ProbingUpdate`) plays its probe trials
+after each learning trial (purpose "probe"): they are written like any trial, but the stop
+rules, `iterations` and the best J count learning trials only.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Protocol, Sequence, runtime_checkable
 
@@ -22,7 +26,7 @@ import numpy as np
 from ilc_pin.sim import blas
 from ilc_pin.store import results
 from ilc_pin.errors import LinearizationError, ResultsError, SolverError
-from ilc_pin.learning.base import Update
+from ilc_pin.learning.base import ProbingUpdate, Update
 from ilc_pin.store.lock import folder_lock
 from ilc_pin.trial import Trial
 from ilc_pin.sim.rollout import TrialRunner
@@ -91,6 +95,7 @@ class TrialRecord:
     diverged: bool
     singular: bool
     values: dict[str, Any] = field(default_factory=dict)
+    purpose: str = "learning"
 
 
 @dataclass
@@ -141,7 +146,7 @@ class LearningLoop:
         results.remove_leftovers(out_dir)
         writer = Writer()  # trials are fsynced in the background, all by the final summary
         try:
-            records, last, stored = self._prepare(out_dir, config, resume, writer)
+            records, window, stored = self._prepare(out_dir, config, resume, writer)
         except BaseException:
             _close(writer, out_dir)
             raise
@@ -154,9 +159,9 @@ class LearningLoop:
             on_resume(len(records), reason)
         try:
             while reason is None:
-                if last is not None:
+                if window:
                     try:
-                        phase, u_ff = self.next_input([last], records)
+                        phase, u_ff, purpose = self.next_trial(window, records)
                     except LinearizationError as exc:  # an outcome, like divergence
                         log.warning("stopping after trial %d: %s", len(records) - 1, exc)
                         reason, detail = "linearization_failed", str(exc)
@@ -173,11 +178,15 @@ class LearningLoop:
                                   "smaller weights or gains, or more damping")
                         break
                 else:
-                    phase, u_ff = self.phases[0].name, self.initial_u_ff()
-                last = None  # the previous trial may go before the next one is simulated
+                    phase, u_ff, purpose = self.phases[0].name, self.initial_u_ff(), "learning"
+                if purpose == "learning":  # the previous trials may go before the next one
+                    window = []
                 with blas.around_trial(len(u_ff)):  # no idle BLAS thread spinning meanwhile
                     last = (self.source or self.runner).run(len(records), u_ff, phase)
                 del u_ff
+                if purpose != last.purpose:
+                    last = replace(last, purpose=purpose)
+                window.append(last)
                 results.write_trial(out_dir, last, writer)
                 records.append(self._record(last))
                 reason = self.decide(records)[0]
@@ -209,12 +218,14 @@ class LearningLoop:
         singular = trial.extra.get("singular")
         return TrialRecord(trial.index, trial.J, trial.phase, trial.diverged,
                            singular is not None and bool(np.any(singular)),
-                           self.trial_values(trial) if self.trial_values else {})
+                           self.trial_values(trial) if self.trial_values else {},
+                           trial.purpose)
 
     def _prepare(self, out_dir: Path, config: dict[str, Any], resume: bool,
                  writer: Writer | None = None
-                 ) -> tuple[list[TrialRecord], Trial | None, dict[str, Any] | None]:
-        """(records of the finished trials, the last of them, summary.json as stored)."""
+                 ) -> tuple[list[TrialRecord], list[Trial], dict[str, Any] | None]:
+        """(records of the finished trials, the last learning trial and its probes,
+        summary.json as stored)."""
         files = results.trial_files(out_dir)
         if files and not resume:
             raise ResultsError(
@@ -222,7 +233,7 @@ class LearningLoop:
                 "--resume, start over with --restart, or choose another --out folder")
         if not files:
             results.write_config(out_dir, config, writer)
-            return [], None, None
+            return [], [], None
         changes = results.config_changes(results.read_config(out_dir), config)
         if changes:
             raise ResultsError(
@@ -230,36 +241,62 @@ class LearningLoop:
                 f"started with (its config.yaml) in {'; '.join(changes)}. Resume with the "
                 "same config, start over with --restart, or choose another --out folder")
         stored = results.read_summary(out_dir)
-        records, last = self._replay(out_dir)
+        records, window = self._replay(out_dir)
         problem = results.summary_mismatch(stored, [r.J for r in records], allow_fewer=True)
         if problem is not None:
             raise ResultsError(f"cannot resume {out_dir}: {problem}; the folder mixes files "
                                "of different runs. Delete the files that do not belong, or "
                                "start over with --restart")
         log.info("resuming %s after %d finished trials", out_dir, len(records))
-        return records, last, stored
+        return records, window, stored
 
-    def _replay(self, out_dir: Path) -> tuple[list[TrialRecord], Trial | None]:
-        """Read the finished trials one at a time, each checked against this run."""
+    def _replay(self, out_dir: Path) -> tuple[list[TrialRecord], list[Trial]]:
+        """Read the finished trials one at a time, each checked against this run; each
+        learning trial with its probes is shown to its model-free update (`observe`)."""
         r = self.runner
         shape = results.TrialShape(len(r.t) - 1, len(r.q0), len(r.v0), r.r.shape[1], r.t, r.r)
         names = [p.name for p in self.phases]
         records: list[TrialRecord] = []
-        last = None
+        window: list[Trial] = []
         for last in results.iter_trials(out_dir, shape, "this config"):
             if last.phase not in names:
                 raise results.damaged(results.trial_path(out_dir, last.index),
                                       f"its phase '{last.phase}' is not one of this config's "
                                       f"({', '.join(names)})")
+            if last.purpose == "probe" and not window:
+                raise results.damaged(results.trial_path(out_dir, last.index),
+                                      "it is a probe trial, but no learning trial precedes it")
+            if last.purpose == "learning":
+                self._observe(window)
+                window = []
+            window.append(last)
             records.append(self._record(last))
-        return records, last
+        self._observe(window)
+        return records, window
+
+    def _probing(self, phase: Phase) -> ProbingUpdate | None:
+        found = [u for u in phase.updates if isinstance(u, ProbingUpdate)]
+        return found[0] if found else None
+
+    def _observe(self, window: Sequence[Trial]) -> None:
+        """Show a learning trial and its probes (window[1:]) to the update they serve."""
+        if len(window) < 2:
+            return
+        update = self._probing(self.phases[self._phase_index(window[1].phase)])
+        if update is not None and len(window) - 1 == update.probes:
+            update.observe(window[0], list(window[1:]))
 
     def _phase_index(self, name: str) -> int:
         return [p.name for p in self.phases].index(name)
 
     def decide(self, history: Sequence[Trial | TrialRecord]) -> tuple[str | None, int]:
-        """After the last trial: (stop reason or None, index of the phase to continue in)."""
+        """After the last trial: (stop reason or None, index of the phase to continue in).
+        Probe trials count only when they diverge; the rules read the learning trials."""
         trials = [self._record(t) for t in history]
+        probe = trials[-1]
+        if probe.purpose == "probe" and (probe.diverged or not np.isfinite(probe.J)):
+            return "diverged", self._phase_index(probe.phase)
+        trials = [t for t in trials if t.purpose == "learning"]
         last, rule = trials[-1], self.stop
         p = self._phase_index(last.phase)
         if last.diverged or not np.isfinite(last.J) or last.J > rule.J_factor * max(
@@ -285,26 +322,54 @@ class LearningLoop:
 
     def next_input(self, trials: Sequence[Trial],
                    records: Sequence[TrialRecord] | None = None) -> tuple[str, np.ndarray]:
-        """The phase and feedforward of the next trial, from the last one (trials[-1]);
-        records: the history of every trial so far, if `trials` holds only the last."""
-        last = trials[-1]
+        """The phase and feedforward of the next learning trial, from the last learning
+        trial and its probes (the trials after it); records: the history of every trial so
+        far, if `trials` holds only those (`next_trial` says when a probe is due)."""
+        phase, u_ff, purpose = self.next_trial(trials, records)
+        if purpose != "learning":
+            raise ValueError(f"trial {len(records or trials)} is a probe, not a learning trial")
+        return phase, u_ff
+
+    def next_trial(self, trials: Sequence[Trial],
+                   records: Sequence[TrialRecord] | None = None
+                   ) -> tuple[str, np.ndarray, str]:
+        """(phase, learned signal (N, nv), purpose) of the next trial: the next probe of the
+        last learning trial while its phase's model-free update wants one, else the
+        learning update. trials: at least the last learning trial and its probes (every
+        trial so far, in a session: each finished learning trial and its probes is shown
+        to its update first); records: the history of every trial, if `trials` does not
+        hold it."""
+        start = max(i for i, t in enumerate(trials) if t.purpose == "learning")
+        last, probes = trials[start], list(trials[start + 1:])
         phase = self.phases[self.decide(trials if records is None else records)[1]]
+        probing = self._probing(phase)
+        if probing is not None and len(probes) < probing.probes:
+            return phase.name, probing.probe_input(last, probes), "probe"
+        window: list[Trial] = []
+        for t in trials[:start]:  # a session's earlier trials, oldest first
+            if t.purpose == "learning":
+                self._observe(window)
+                window = []
+            window.append(t)
+        self._observe(window)
         u_ff = last.u_ff.copy()
         for update in phase.updates:
-            u_ff += update.delta(last)
+            u_ff += (update.delta_probed(last, probes) if isinstance(update, ProbingUpdate)
+                     else update.delta(last))
         if self.q_filter is not None:
             u_ff = self.q_filter(u_ff)
-        return phase.name, u_ff
+        return phase.name, u_ff, "learning"
 
     def summary(self, history: Sequence[Trial | TrialRecord], reason: str | None,
                 detail: str | None = None) -> dict[str, Any]:
         """The summary.json content after these trials with stop reason `reason`."""
         trials = [self._record(t) for t in history]
         J = [results.finite_or_none(t.J) for t in trials]
-        best = min((i for i, j in enumerate(J) if j is not None), key=J.__getitem__,
-                   default=None)  # the first of the smallest finite J
+        learning = [i for i, t in enumerate(trials) if t.purpose == "learning"]
+        best = min((i for i in learning if J[i] is not None), key=J.__getitem__,
+                   default=None)  # the first of the smallest finite J of a learning trial
         summary: dict[str, Any] = {
-            "iterations": max(len(trials) - 1, 0),
+            "iterations": max(len(learning) - 1, 0),
             "J": J,
             "stop_reason": reason,
             "converged": reason == "converged",
@@ -314,6 +379,10 @@ class LearningLoop:
         }
         if detail is not None:
             summary["stop_detail"] = detail
+        if len(learning) < len(trials) or any(self._probing(p) for p in self.phases):
+            summary |= {"learning_trials": len(learning),
+                        "probe_trials": len(trials) - len(learning),
+                        "purposes": [t.purpose for t in trials]}
         if self.summary_extras is not None and trials:
             summary |= self.summary_extras(trials, self)
         return summary

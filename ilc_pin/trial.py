@@ -39,6 +39,7 @@ class Trial:
     diverged: bool = False
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     phase: str = "tracking"
+    purpose: str = "learning"
 
     @property
     def N(self) -> int:
@@ -47,6 +48,10 @@ class Trial:
     @property
     def m(self) -> int:
         return self.e.shape[1] // 2
+
+
+#: The purposes a trial may have (`Trial.purpose`).
+PURPOSES = ("learning", "probe")
 
 
 def tracking_cost(t: np.ndarray, e: np.ndarray) -> float:

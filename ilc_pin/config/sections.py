@@ -561,7 +561,29 @@ class GradientCfg(Strict):
     linearize: Literal["last_trial", "prediction"] = "prediction"
 
 
-UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg, GradientCfg], Field(discriminator="law")]
+class ModelFreeCfg(Strict):
+    """Model-free gradient ILC (learning/model_free.py, Huo et al.): after each learning
+    trial the plant plays a probe, the trial's signal plus probe_scale times its
+    time-reversed position error (per joint), and the time-reversed difference of the two
+    responses is the cost's gradient, measured, not modelled. du = step / rho S R dy, rho
+    the first probe's gain ||dy||_Q^2 / ||Q e1||^2. step: > 0, at most 2, default 1 (a
+    full step along the first probe's measured gain); probe_scale: S [input units per rad],
+    a number or one per joint, or `auto` (1 on the position channel, the feedback's Kp on
+    the torque channel: the probe then moves each joint by about its error); weights: Q's
+    diagonal on the position error per joint (default 1); baseline: `trial` (the learning
+    trial is the probe's reference response: one probe per update, default) or `mean` (two
+    probes: the trial's time-mean signal and the mean plus the scaled reversed error, as
+    Huo et al.). Needs a joint-space output (each joint's error drives its own input)."""
+
+    law: Literal["model_free_gradient"]
+    step: Annotated[float, Field(gt=0.0, le=2.0)] = 1.0
+    probe_scale: Union[Literal["auto"], PositiveFloat, list[PositiveFloat]] = "auto"
+    weights: Union[PositiveFloat, list[PositiveFloat]] = 1.0
+    baseline: Literal["trial", "mean"] = "trial"
+
+
+UpdateItem = Annotated[Union[UpdateCfg, NormOptimalCfg, GradientCfg, ModelFreeCfg],
+                       Field(discriminator="law")]
 
 
 class QFilterCfg(Strict):

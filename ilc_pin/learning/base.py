@@ -56,3 +56,32 @@ class Update(ABC):
     @abstractmethod
     def delta(self, trial: Trial) -> np.ndarray:
         """The change of u_ff, shape (N, nv)."""
+
+
+class ProbingUpdate(Update):
+    """An update that learns from the plant's response to probe trials played after each
+    learning trial (model-free ILC, `model_free.py`): the loop plays
+    `probe_input(trial, probes)` for each of the `probes` probes in turn, then adds
+    `delta_probed(trial, probes)`. `observe` sees every finished learning trial with its
+    probes, in order (also when a run is resumed), so what the update calibrates on its
+    first probes is the same after a resume."""
+
+    probes: int = 1
+
+    @abstractmethod
+    def probe_input(self, trial: Trial, probes: list[Trial]) -> np.ndarray:
+        """The learned signal of the next probe of `trial` (len(probes) already played),
+        shape (N, nv)."""
+
+    @abstractmethod
+    def delta_probed(self, trial: Trial, probes: list[Trial]) -> np.ndarray:
+        """The change of u_ff from `trial` and its probes, shape (N, nv)."""
+
+    def observe(self, trial: Trial, probes: list[Trial]) -> None:
+        """A learning trial and all its probes have been played (default: nothing)."""
+
+    def delta(self, trial: Trial) -> np.ndarray:
+        from ilc_pin.errors import ConfigError
+
+        raise ConfigError(f"{type(self).__name__} learns from probe trials; it is played by "
+                          "the learning loop (LearningLoop.next_trial), not from one trial")

@@ -6,8 +6,9 @@ Layout of a result folder:
     DIR/summary.json           {"iterations", "J", "stop_reason", "converged", ...}
     DIR/trials/trial_0000.npz  one file per trial (NumPy .npz), arrays:
         t (N+1,) [s], q (N+1, nq), v (N+1, nv), u_ff, u_fb, u (N, nv),
-        y, r, e (N+1, 2m), J (), diverged (), phase (), index (), and extra_<name>
-        per-sample series
+        y, r, e (N+1, 2m), J (), diverged (), phase (), index (), purpose () (a probe
+        trial's "probe"; absent in older files: "learning"), and extra_<name> per-sample
+        series
     DIR/.lock                  the writer's lock (`lock.folder_lock`)
 
 `summary.json` is rewritten after every trial ("stop_reason": "running" until the run ends,
@@ -40,7 +41,7 @@ from ilc_pin.safe_fs import write_failure
 from ilc_pin.errors import ResultsError
 from ilc_pin.store.npz import npz_bytes
 from ilc_pin.config.safe_yaml import dump_yaml
-from ilc_pin.trial import Trial
+from ilc_pin.trial import PURPOSES, Trial
 from ilc_pin.store.writer import Writer
 
 log = logging.getLogger(__name__)
@@ -105,6 +106,8 @@ def write_trial(directory: Path, trial: Trial, writer: Writer | None = None) -> 
     arrays |= {f"extra_{k}": v for k, v in trial.extra.items()}
     arrays |= {"J": np.float64(trial.J), "diverged": np.bool_(trial.diverged),
                "phase": np.str_(trial.phase), "index": np.int64(trial.index)}
+    if trial.purpose != "learning":  # learning trials stay as before (older readers)
+        arrays["purpose"] = np.str_(trial.purpose)
     data = npz_bytes(arrays)
     return atomic_write(trial_path(directory, trial.index), lambda f: f.write(data), ".npz",
                         writer, directory)
@@ -314,6 +317,7 @@ def _load(path: Path) -> Trial:
                 raise ValueError(f"its arrays {', '.join(bad)} are not numbers")
             extra = {k[len("extra_"):]: z[k] for k in z.files if k.startswith("extra_")}
             scalars = {k: z[k] for k in SCALARS}
+            purpose = z["purpose"] if "purpose" in z.files else np.str_("learning")
     except ValueError as exc:
         raise damaged(path, str(exc)) from exc
     # np.load of a damaged file raises whatever its decoders meet (BadZipFile, EOFError,
@@ -325,9 +329,11 @@ def _load(path: Path) -> Trial:
             or scalars["index"].dtype.kind not in "iu" or scalars["J"].dtype.kind != "f":
         raise damaged(path, "its J, diverged, phase or index is not a single value of the "
                       "right type")
+    if purpose.shape != () or purpose.dtype.kind != "U" or str(purpose) not in PURPOSES:
+        raise damaged(path, f"its purpose is not one of {', '.join(PURPOSES)}")
     return Trial(int(scalars["index"]), *(np.asarray(a, float) for a in fields),
                  J=float(scalars["J"]), diverged=bool(scalars["diverged"]), extra=extra,
-                 phase=str(scalars["phase"]))
+                 phase=str(scalars["phase"]), purpose=str(purpose))
 
 
 def _inconsistency(t: Trial, index: int | None) -> str | None:
