@@ -23,6 +23,7 @@ pytestmark = pytest.mark.slow  # every test runs the CLI (a few seconds each)
 ROOT = Path(__file__).resolve().parent.parent
 ROBOT_CONFIGS = ROOT / "configs" / "robot"
 KEYS = {"t", "command", "joint_names", "q0", "v0", "channel", "iteration", "q_ref", "v_ref",
+        "purpose",
         "Kp", "Kv"}
 
 

@@ -37,6 +37,8 @@ def progress_line(p: Progress) -> str:
     w = t.extra.get("manipulability")
     manip = f"  w_min = {np.nanmin(w):.3g}" if w is not None and np.isfinite(w).any() else ""
     note = f"  ({p.note})" if p.note else ""
+    if t.purpose == "probe":
+        note += "  (probe)"
     return (f"iter {t.index:3d}  J = {J:>11}  best = {p.best_J:.4e}  "
             f"t = {p.elapsed:6.2f} s{manip}{phase}{note}")
 

@@ -161,7 +161,10 @@ def final_line(summary: dict, out_dir: Path) -> str:
     best_mark = (" (relative to a start found from the motion)"
                  if summary["best_trial"] is not None and summary["best_trial"] < len(marks)
                  and marks[summary["best_trial"]] == "motion" else "")
-    return (f"{summary['stop_reason']} after {summary['iterations']} iterations: J = {fmt_J(J)}"
+    probes = summary.get("probe_trials")
+    also = f" and {probes} probe trials" if probes else ""
+    return (f"{summary['stop_reason']} after {summary['iterations']} iterations{also}: J = "
+            f"{fmt_J(J)}"
             f"{mark} "
             + (f"(best {fmt_J(best)}{best_mark} at trial {summary['best_trial']}); "
                if summary["best_trial"] is not None else

@@ -35,6 +35,7 @@ before the step or as after it, never half-way. A refused step writes nothing.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import logging
@@ -107,6 +108,7 @@ class StepResult:
     from_motion: bool = False
     best_from_motion: bool = False
     hint: str | None = None
+    purpose: str = "learning"
 
     @property
     def refused(self) -> bool:
@@ -120,7 +122,9 @@ class StepResult:
             best = ("" if self.best_trial is None else
                     f"; best J = {_fmt(self.best_J)}{_mark(self.best_from_motion)} "
                     f"(trial {self.best_trial})")
-            out.append(f"trial {self.trial.index} ({self.measured}): J = {_fmt(self.trial.J)} "
+            probe = " (probe)" if self.trial.purpose == "probe" else ""
+            out.append(f"trial {self.trial.index}{probe} ({self.measured}): J = "
+                       f"{_fmt(self.trial.J)} "
                        f"rad^2{_mark(self.from_motion)}{best}")
             if self.alignment:
                 out.append("alignment: " + _alignment_text(self.alignment))
@@ -149,6 +153,8 @@ class StepResult:
         if self.command is not None:
             also = ", ".join(p.name for p in self.extra_files)
             out.append(f"command for trial {self.iteration}"
+                       + (" (a probe trial of model-free ILC: play it like any other)"
+                          if self.purpose == "probe" else "")
                        + (f" ({self.source})" if self.source else "")
                        + f": {self.command}" + (f" (also {also})" if also else ""))
         elif self.unchanged and self.iteration is not None:
@@ -463,8 +469,10 @@ class Session:
             return self.experiment.channel.learned(z["command"], self.measured.q_ref)
 
     # ---- commands ----------------------------------------------------------------------
-    def command_arrays(self, u_ff: np.ndarray, iteration: int) -> dict[str, Any]:
-        """The arrays of command.npz for learned signal u_ff (docs/guide/real-robots.md)."""
+    def command_arrays(self, u_ff: np.ndarray, iteration: int,
+                       purpose: str = "learning") -> dict[str, Any]:
+        """The arrays of command.npz for learned signal u_ff (docs/guide/real-robots.md);
+        purpose: "learning", or "probe" for a probe trial of model-free ILC."""
         ex, runner = self.experiment, self.experiment.runner
         nv, m = self.nv, ex.output.m
         Kp, Kv = robot_gains(self.config, nv, ex.feedback)
@@ -472,7 +480,8 @@ class Session:
                 "joint_names": np.array(self.names), "q0": runner.q0.copy(),
                 "v0": runner.v0.copy(), "channel": np.str_(ex.channel.type),
                 "iteration": np.int64(iteration), "q_ref": runner.r[:, :nv].copy(),
-                "v_ref": runner.r[:, m:m + nv].copy(), "Kp": Kp, "Kv": Kv}
+                "v_ref": runner.r[:, m:m + nv].copy(), "Kp": Kp, "Kv": Kv,
+                "purpose": np.str_(purpose)}
 
     def resampled(self, arrays: dict[str, Any], rate_hz: float) -> dict[str, Any]:
         """The command at another rate: torque held over each sample (as the learner models
@@ -503,10 +512,11 @@ class Session:
         return buf.getvalue().encode()
 
     def _stage_command(self, tx: _Transaction, u_ff: np.ndarray, iteration: int,
-                       rate_hz: float | None) -> tuple[list[Path], str]:
+                       rate_hz: float | None, purpose: str = "learning"
+                       ) -> tuple[list[Path], str]:
         """Stage the command for trial `iteration` (its archive, CSV, the copies to play);
         returns the extra files and the archive's sha256 (kept in session.json)."""
-        arrays = self.command_arrays(u_ff, iteration)
+        arrays = self.command_arrays(u_ff, iteration, purpose)
         base = f"commands/command_{iteration:04d}"
         buf = io.BytesIO()
         np.savez(buf, **arrays)
@@ -683,11 +693,14 @@ class Session:
         trials = self._trials(state)
         u_ff = self._u_of_command(pending)
         phase = state["commands"][pending]["phase"]
+        purpose = state["commands"][pending].get("purpose", "learning")
         # the learner's own prediction of this trial, not one anchored on the last measured
         # trial (whose start or delay, found from the motion, would be found again)
         q_pred = self.gate.predict(u_ff)[1]
         trial, alignment = self.measured.trial(pending, u_ff, log_, phase,
                                                getattr(log_, "command_t0", None), q_pred)
+        if purpose != "learning":
+            trial = dataclasses.replace(trial, purpose=purpose)
         align_dict = alignment.to_dict() if hasattr(alignment, "to_dict") else dict(alignment)
         s = self.config.safety
         err, j, within = start_check(trial, self.experiment.runner.q0, s.start_tolerance)
@@ -734,12 +747,13 @@ class Session:
             res.from_motion = marks[-1] == "motion"
             res.hint, state = self._hint(state, last, res.alignment or {}, res.from_motion)
         u_next = phase = None
+        purpose = "learning"
         if reason is None or forced:
             if reason == "diverged" and not np.isfinite(last.J):
                 raise SessionError("the last trial is not finite; no command can be learned "
                                    "from it")
             try:
-                phase, u_next = self.loop.next_input(trials)
+                phase, u_next, purpose = self.loop.next_trial(trials)
             except LinearizationError as exc:
                 reason, res.stop_reason = "linearization_failed", "linearization_failed"
                 res.warnings.append(str(exc))
@@ -762,8 +776,10 @@ class Session:
                     tx.copy(copy, Path(measured))
             commands = list(state["commands"])
             if u_next is not None:
-                res.extra_files, sha = self._stage_command(tx, u_next, iteration, rate_hz)
-                commands.append({"iteration": iteration, "phase": phase,
+                res.extra_files, sha = self._stage_command(tx, u_next, iteration, rate_hz,
+                                                           purpose)
+                res.purpose = purpose
+                commands.append({"iteration": iteration, "phase": phase, "purpose": purpose,
                                  "file": f"commands/command_{iteration:04d}.npz",
                                  "source": "update" + (" (forced)" if reason else ""),
                                  "safety": res.verdict.to_dict() if res.verdict else None,

@@ -179,6 +179,9 @@ def _check_command_entry(directory: Path, i: int, entry: Any, legacy: bool) -> N
                     f"file {want})")
     if not isinstance(entry.get("phase"), str):
         raise _fail(directory, f"'{where}.phase' must be a phase name")
+    if entry.get("purpose", "learning") not in ("learning", "probe"):
+        raise _fail(directory, f"'{where}.purpose' must be 'learning' or 'probe' (a probe "
+                    "trial of model-free ILC)")
     if not legacy and not _is_hash(entry.get("sha256")):
         raise _fail(directory, f"'{where}.sha256' (the hash of {want}) is missing or not a "
                     "sha256")
