@@ -412,3 +412,56 @@ def test_a_delay_found_without_a_given_latency_is_said_once_and_latency_0_silenc
     _, _, outs, _ = lagging_session(tmp_path / "b", capsys, {"start": 0.0, "latency": 0.0},
                                     steps=1)
     assert "note:" not in outs[0]
+
+
+def test_a_model_free_session_asks_for_its_probe_and_says_so(tmp_path, short, capsys):
+    """Model-free ILC in `step`: after the learning trial the session writes the probe's
+    command (purpose "probe" in command.npz and session.json, said in the output); the
+    probe's recorded trial is stored marked, and the next command is the learning update,
+    whose trial is better than the first. The safety gate checked the probe's command."""
+    cfg, data, robot = short
+    data = json.loads(json.dumps(data))
+    data["learning"]["updates"] = [{"law": "model_free_gradient"}]
+    cfg.write_text(yaml.safe_dump(data, sort_keys=False))
+    directory = started(tmp_path, short)
+    clean = dict(noise_std=0.0, delay_samples=0, jitter=0.0, rate_hz=1000.0)
+    purposes = []
+    for i in range(3):
+        with np.load(directory / "command.npz") as z:
+            assert int(z["iteration"]) == i
+            purposes.append(str(z["purpose"]))
+        path = logged(tmp_path, robot, directory, f"t{i}.npz", **clean)
+        capsys.readouterr()
+        assert main(["step", str(cfg), "--session", str(directory), "--measured", str(path)]) == 0
+        out = capsys.readouterr().out
+        if i == 0:
+            assert "command for trial 1 (a probe trial of model-free ILC" in out
+        if i == 1:
+            assert "trial 1 (probe)" in out
+    assert purposes == ["learning", "probe", "learning"]
+    state = json.loads((directory / "session.json").read_text())
+    assert [c.get("purpose") for c in state["commands"][1:]] == ["probe", "learning", "probe"]
+    assert all(c["safety"]["ok"] for c in state["commands"])
+    run = load_run(directory)
+    assert [t.purpose for t in run.trials] == ["learning", "probe", "learning"]
+    assert run.trials[2].J < 0.1 * run.trials[0].J
+    summary = json.loads((directory / "summary.json").read_text())
+    assert summary["iterations"] == 1 and summary["probe_trials"] == 1
+
+
+def test_the_safety_gate_refuses_a_probe_command_beyond_max_delta(tmp_path, short, capsys):
+    """A probe is sent to the robot like any command: one that changes the learned signal
+    by more than safety.max_delta is refused (exit 3) and nothing is written."""
+    cfg, data, robot = short
+    data = json.loads(json.dumps(data))
+    data["learning"]["updates"] = [{"law": "model_free_gradient"}]
+    data["safety"] = {"max_delta": 1e-5}
+    cfg.write_text(yaml.safe_dump(data, sort_keys=False))
+    directory = started(tmp_path, short)
+    path = logged(tmp_path, robot, directory, "t0.npz", noise_std=0.0, delay_samples=0,
+                  jitter=0.0, rate_hz=1000.0)
+    before = snapshot(directory)
+    capsys.readouterr()
+    assert main(["step", str(cfg), "--session", str(directory), "--measured", str(path)]) == 3
+    assert "change limit" in capsys.readouterr().out
+    assert snapshot(directory) == before
