@@ -407,3 +407,22 @@ def test_a_real_task_space_run_gets_every_figure_from_its_own_data(tmp_path: Pat
     mean = w.integral / (run.trials[0].t[-1] - run.trials[0].t[0])
     np.testing.assert_allclose(mean, [summary["manipulability_before"],
                                       summary["manipulability_after"]], rtol=1e-12)
+
+
+def test_probe_trials_are_marked_apart_and_not_counted_as_iterations(tmp_path) -> None:
+    """A model-free run: the J line joins the learning trials, its probe trials are marks of
+    their own, and the status counts the iterations and the probes apart."""
+    from ilc_pin.config.sections import parse_config
+    from ilc_pin.experiment import build_experiment
+    from ilc_pin.plots import series
+
+    data = yaml.safe_load((Path(__file__).parent / "data" / "planar_joint.yaml").read_text())
+    data["learning"] = {"updates": [{"law": "model_free_gradient"}]}
+    data["stop"] = {"tolerance": 1e-12, "max_iterations": 2}
+    cfg = parse_config(data)
+    build_experiment(cfg).loop.run(tmp_path / "run", cfg.resolved())
+    s = series.cost_series(load_run(tmp_path / "run"))
+    assert s.probe is not None and s.probe.tolist() == [False, True, False, True, False]
+    assert "after 2 iterations (and 2 probe trials)" in s.status
+    assert main(["plot", str(tmp_path / "run"), "--out", str(tmp_path / "plots")]) == 0
+    assert (tmp_path / "plots" / "J.png").is_file()

@@ -32,8 +32,12 @@ def _iteration_axis(ax: Axes) -> None:
 
 
 def _draw_cost_line(ax: Axes, s: S.CostSeries, label: str, **style: object) -> None:
-    (line,) = ax.semilogy(s.iteration, s.J, marker="o", markersize=2.5, label=label or None,
-                          **style)
+    learn = slice(None) if s.probe is None else ~s.probe  # probes: marks, not the line
+    (line,) = ax.semilogy(s.iteration[learn], s.J[learn], marker="o", markersize=2.5,
+                          label=label or None, **style)
+    if s.probe is not None:
+        ax.semilogy(s.iteration[s.probe], s.J[s.probe], "o", markersize=4, fillstyle="none",
+                    color=line.get_color(), label="probe trials" if label == "J" else None)
     bad = s.iteration[s.diverged]
     if len(bad):  # J is not finite there: mark the trial at the top edge of the axes
         ax.plot(bad, np.ones(len(bad)), "x", color=line.get_color(), markersize=8,

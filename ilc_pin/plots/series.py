@@ -112,7 +112,8 @@ def key_trials(run: Run) -> list[tuple[str, int]]:
 @dataclass(frozen=True)
 class CostSeries:
     """J per trial. iteration, J, diverged: shape (K,); J is NaN for a diverged trial.
-    phases: contiguous (name, first, last) trial spans."""
+    phases: contiguous (name, first, last) trial spans; probe: shape (K,), True for the
+    probe trials of model-free ILC (None: no trial is one)."""
 
     name: str
     iteration: np.ndarray
@@ -122,6 +123,7 @@ class CostSeries:
     stop_reason: str
     status: str
     phases: list[tuple[str, int, int]]
+    probe: np.ndarray | None = None
 
 
 def phase_spans(phases: Sequence[str]) -> list[tuple[str, int, int]]:
@@ -142,8 +144,9 @@ def stop_status(run: Run) -> tuple[str, str]:
         return reason, f"no summary.json: {K} finished trials shown"
     if reason in ("running", "interrupted"):
         return reason, f"{reason}: {K} finished trials shown"
-    J, tol = run.trials[-1].J, _tolerance(run.config)
-    finite = [(t.J, t.index) for t in run.trials if np.isfinite(t.J)]
+    learning = [t for t in run.trials if t.purpose == "learning"]
+    J, tol = learning[-1].J if learning else run.trials[-1].J, _tolerance(run.config)
+    finite = [(t.J, t.index) for t in learning if np.isfinite(t.J)]
     best = f"best J = {min(finite)[0]:.3g} (trial {min(finite)[1]})" if finite else ""
     if reason == "converged" and np.isfinite(J):
         cost = f"J = {J:.3g}" + (f" < tolerance {tol:.3g}" if tol is not None else "")
@@ -151,7 +154,9 @@ def stop_status(run: Run) -> tuple[str, str]:
         cost = f"J not finite in trial {K - 1}" + (f"; {best}" if best else "")
     else:
         cost = f"J = {J:.3g}, {best}"
-    return reason, f"{reason} after {max(K - 1, 0)} iterations: {cost}"
+    probes = K - len(learning)
+    also = f" (and {probes} probe trials)" if probes else ""
+    return reason, f"{reason} after {max(len(learning) - 1, 0)} iterations{also}: {cost}"
 
 
 def _tolerance(config: dict[str, Any]) -> float | None:
@@ -164,8 +169,10 @@ def cost_series(run: Run) -> CostSeries:
     J = np.array([t.J if np.isfinite(t.J) else np.nan for t in run.trials])
     diverged = np.array([t.diverged or not np.isfinite(t.J) for t in run.trials])
     reason, status = stop_status(run)
+    probe = np.array([t.purpose == "probe" for t in run.trials])
     return CostSeries(run.name, np.arange(len(J)), J, diverged, _tolerance(run.config), reason,
-                      status, phase_spans([t.phase for t in run.trials]))
+                      status, phase_spans([t.phase for t in run.trials]),
+                      probe if probe.any() else None)
 
 
 # ---- errors, joints, task path, manipulability ---------------------------------------
