@@ -29,10 +29,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from ilc_pin.config.sections import (Config, InertiaCfg, ModelFreeCfg,  # noqa: E402
-                                     UpdateCfg, load_config)
-from ilc_pin.experiment import build_experiment  # noqa: E402
-from ilc_pin.model.robot import link_inertias, load_robot  # noqa: E402
+from ilc_pin.config.sections import Config, InertiaCfg, ModelFreeCfg, UpdateCfg, load_config
+from ilc_pin.experiment import build_experiment
+from ilc_pin.model.robot import link_inertias, load_robot
 
 CONFIGS = {"UR5, position channel": REPO / "configs/robot/ur5_mujoco_position.yaml",
            "Panda, torque channel": REPO / "configs/robot/panda_mujoco_torque.yaml"}
@@ -86,8 +85,8 @@ def run(cfg: Config, out: Path) -> dict:
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["| robot | law | trials to J < 1e-6 (probes included) | of them learning trials "
-             "| J trial 0 | best J | stop |", "|---|---|---|---|---|---|---|"]
+    lines = [("| robot | law | trials to J < 1e-6 (probes included) | of them learning trials "
+              "| J trial 0 | best J | stop |"), "|---|---|---|---|---|---|---|"]
     for r in rows:
         reached = "not reached" if r["trials_to_tol"] is None else str(r["trials_to_tol"] + 1)
         learn = "-" if r["learning_to_tol"] is None else str(r["learning_to_tol"] + 1)

@@ -424,7 +424,7 @@ def test_a_model_free_session_asks_for_its_probe_and_says_so(tmp_path, short, ca
     data["learning"]["updates"] = [{"law": "model_free_gradient"}]
     cfg.write_text(yaml.safe_dump(data, sort_keys=False))
     directory = started(tmp_path, short)
-    clean = dict(noise_std=0.0, delay_samples=0, jitter=0.0, rate_hz=1000.0)
+    clean = {"noise_std": 0.0, "delay_samples": 0, "jitter": 0.0, "rate_hz": 1000.0}
     purposes = []
     for i in range(3):
         with np.load(directory / "command.npz") as z:
