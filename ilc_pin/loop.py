@@ -104,8 +104,8 @@ class LearningLoop:
     optional Q-filter applied to each updated feedforward (`learning/qfilter.py`).
 
     source: where trials come from (`TrialSource` above; default the simulated
-    `runner`). `run` is: repeat {source.run -> write -> decide -> next_input}; a learning
-    session (`session.py`) calls the same `decide`, `next_input` and `summary` on trials
+    `runner`). `run` is: repeat {source.run -> write -> decide -> next_trial}; a learning
+    session (`session.py`) calls the same `decide`, `next_trial` and `summary` on trials
     recorded from measured logs, so every trial source shares one learner. `decide` and
     `summary` take Trials or TrialRecords.
 

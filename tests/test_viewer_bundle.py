@@ -131,3 +131,18 @@ def test_the_camera_sees_the_arm_and_the_paths_from_the_side(made_run) -> None:
     assert abs(direction[2]) < 0.75  # from the side, not from above
     ref = _f32(data["reference"]["path"], 3)
     assert np.linalg.norm(offset) > np.ptp(ref, axis=0).max()  # backed off enough to see it
+
+
+def test_a_probe_trial_of_model_free_ilc_is_marked_as_a_probe(tmp_path) -> None:
+    """The J chart marks a trial whose record says purpose: probe (`Trial.purpose`)."""
+    import yaml
+
+    from ilc_pin.config.sections import parse_config
+    from ilc_pin.experiment import build_experiment
+
+    data = yaml.safe_load((Path(__file__).parent / "data" / "planar_joint.yaml").read_text())
+    data["learning"] = {"updates": [{"law": "model_free_gradient"}]}
+    data["stop"] = {"tolerance": 1e-12, "max_iterations": 1}
+    cfg = parse_config(data)
+    build_experiment(cfg).loop.run(tmp_path / "run", cfg.resolved())
+    assert [t["probe"] for t in FolderFeed(tmp_path / "run").trials()] == [False, True, False]

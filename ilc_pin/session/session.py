@@ -21,10 +21,12 @@ A session folder has the format of a run folder (config.yaml, summary.json, tria
 
 Trials recorded from logs go through the same learner as simulated ones: the measured log
 is aligned and turned into a `Trial` (`source.MeasuredTrials`), then the learning loop's
-own `decide` (stop rules) and `next_input` (every configured law on the measured error;
+own `decide` (stop rules) and `next_trial` (every configured law on the measured error;
 norm-optimal ILC on its frozen linearization, `linearize: prediction`, or linearised
-along the measured trajectory, `last_trial`) run on the session's trials, and the safety
-gate (`safety.py`) checks the prediction before anything is written.
+along the measured trajectory, `last_trial`; or the next probe of model-free ILC, whose
+command says `purpose: probe`) run on the session's trials, and the safety gate
+(`safety.py`) checks the prediction of every command, probes too, before anything is
+written.
 
 Crash safety: a step computes everything first, then stages every file it writes under
 DIR/.pending/, writes DIR/.pending/manifest.json (the commit point) and only then moves

@@ -202,7 +202,8 @@ class FolderFeed:
         u = np.asarray(trial.u, float)
         u_k = u[np.minimum(k, len(u) - 1)]
         return {"index": int(trial.index), "J": _number(trial.J), "diverged": bool(trial.diverged),
-                "phase": str(trial.phase), "probe": trial.purpose == "probe" or "probe" in str(trial.phase),
+                "phase": str(trial.phase),
+                "probe": trial.purpose == "probe" or "probe" in str(trial.phase),
                 "finite": int(np.searchsorted(k, n_ok)),
                 "q": b64(q_shown[k], "f4"), "path": b64(path[k], "f4"),
                 "e": b64(np.asarray(trial.e, float)[k, :self.m], "f4"), "u": b64(u_k, "f4")}
