@@ -226,3 +226,17 @@ def test_the_shipped_ur5_config_converges_on_the_mujoco_robot_as_shipped(tmp_pat
     summary = build_experiment(cfg).loop.run(tmp_path, cfg.resolved())
     assert summary["converged"] and summary["best_J"] < 1e-6
     assert summary["probe_trials"] >= 1
+
+
+def test_a_session_with_every_trial_in_hand_learns_the_runs_next_update(tmp_path) -> None:
+    """As `ilc-pin step` does, a fresh loop given every trial so far (next_trial(trials))
+    shows the earlier learning trials and probes to the update first, so the step it
+    takes is the run's (normalised by the run's first probe, not the latest)."""
+    cfg = parse_config(data(CIRCLE, tolerance=1e-12, max_iterations=3))
+    build_experiment(cfg).loop.run(tmp_path, cfg.resolved())
+    trials = load_run(tmp_path).trials
+    loop = build_experiment(cfg).loop
+    assert loop.next_trial(trials[:5])[2] == "probe"
+    phase, u_ff, purpose = loop.next_trial(trials[:6])
+    assert purpose == "learning" and phase == "tracking"
+    np.testing.assert_array_equal(u_ff, trials[6].u_ff)
