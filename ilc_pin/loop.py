@@ -405,5 +405,5 @@ def _close(writer: Writer, out_dir: Path) -> None:
 
 
 def _best(trials: Sequence[TrialRecord]) -> float:
-    finite = [t.J for t in trials if math.isfinite(t.J)]
+    finite = [t.J for t in trials if math.isfinite(t.J) and t.purpose == "learning"]
     return min(finite) if finite else float("nan")
