@@ -88,6 +88,41 @@ def test_norm_optimal_ilc_on_the_simulated_fr3_lowers_J_fifty_fold_in_two_update
     assert np.allclose(np.diff(raw["time"])[np.diff(raw["index"]) == 1], 1e-3, atol=1e-6)
     # tau_J includes the gravity the robot adds (at rest, joint 4 holds the forearm up)
     assert np.max(np.abs(raw["tau_J"][0] - raw["tau"][0])) > 2.0
+    # the 1 kHz loop ran at the default realtime priority (these tests run as root)
+    assert float(raw["priority"]) == 80.0
+
+
+@pytest.mark.slow
+def test_homing_through_franky_control_starts_every_trial_at_rest_at_q0_and_learns(
+        ns: Namespace, sim: Simulator, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    r = run(ns, "run", str(TORQUE), "--out", str(out), *SHORT, "--set",
+            "plant.franka.homing=franky", "--set", "stop.max_iterations=1")
+    assert r.returncode == 0, r.stderr
+    J = summary(out)["J"]
+    assert len(J) == 2 and J[1] < J[0] / 50, J
+    q0 = yaml.safe_load(TORQUE.read_text())["reference"]["start"]
+    for i in range(2):
+        raw = np.load(out / "robot" / f"trial_{i:04d}_states.npz")
+        # franky's JointMotion ends with the arm lagging its path by up to 0.02 rad on
+        # franky-sim; the wait at rest brings it within the start tolerance (1 mrad)
+        assert np.max(np.abs(raw["q"][0] - q0)) <= 1e-3
+        assert np.max(np.abs(raw["dq"][0])) <= 2e-2
+        assert np.isnan(float(raw["home_robot_s"])) and float(raw["home_wall_s"]) > 0.2
+
+
+def test_homing_through_franky_without_franky_control_names_the_extra(tmp_path: Path
+                                                                       ) -> None:
+    blocker = tmp_path / "block"
+    blocker.mkdir()
+    (blocker / "franky.py").write_text("raise ImportError('No module named franky')\n")
+    env = os.environ | {"PYTHONPATH": f"{blocker}{os.pathsep}{ROOT}"}
+    r = subprocess.run([sys.executable, "-m", "ilc_pin", "run", str(TORQUE), "--out",
+                        str(tmp_path / "run"), "--set", "plant.franka.homing=franky"],
+                       check=False, capture_output=True, text=True, env=env)
+    assert r.returncode == 2, r.stderr
+    assert "franky-control" in r.stderr and "ilc_pin[franka]" in r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 @pytest.mark.slow
@@ -308,3 +343,54 @@ def test_missed_and_extra_cycles_are_counted_from_the_robot_time_index() -> None
     assert longest_gap(np.array([0, 1, 5, 6, 7, 8, 9, 10]), 10) == 3
     assert longest_gap(np.array([0, 1, 2, 3, 4, 5, 6, 7, 8]), 10) == 2  # the end
     assert longest_gap(np.array([3, 4, 5, 6, 7, 8, 9, 10]), 10) == 3  # the start
+
+
+def _policy() -> tuple[int, int]:
+    return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+
+
+def test_the_1khz_loop_runs_under_sched_fifo_at_the_priority_and_drops_it_after() -> None:
+    from ilc_pin.session.franka import realtime_priority
+
+    before = _policy()
+    assert before[0] != os.SCHED_FIFO
+    with realtime_priority(80, enforce=True) as got:
+        assert got == 80 and _policy() == (os.SCHED_FIFO, 80)
+    assert _policy() == before
+    with pytest.raises(ZeroDivisionError), realtime_priority(35, enforce=False):
+        assert _policy() == (os.SCHED_FIFO, 35)
+        1 / 0  # an error in the loop (a reflex) must not leave the learner at realtime
+    assert _policy() == before
+    with realtime_priority(0, enforce=True) as got:
+        assert got == 0 and _policy() == before
+
+
+#: Calls realtime_priority in a process that may not use realtime scheduling.
+REFUSED = """
+import logging, os, sys
+logging.basicConfig(level=logging.WARNING, format="%(message)s")
+from ilc_pin.session.external import RobotFailed
+from ilc_pin.session.franka import realtime_priority
+try:
+    with realtime_priority(80, enforce=sys.argv[1] == "enforce") as got:
+        print("got", got, os.sched_getscheduler(0) == os.SCHED_FIFO)
+except RobotFailed as exc:
+    print("failed", exc)
+"""
+
+
+@pytest.mark.parametrize("realtime", ["enforce", "ignore"])
+def test_a_refused_realtime_priority_stops_an_enforcing_run_and_only_warns_otherwise(
+        realtime: str) -> None:
+    # an unprivileged user (nobody) without an rtprio limit: the kernel refuses SCHED_FIFO
+    r = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups",
+                        sys.executable, "-c", REFUSED, realtime], capture_output=True,
+                       text=True, timeout=60, env=os.environ | {"PYTHONPATH": str(ROOT)},
+                       cwd="/")
+    assert r.returncode == 0, r.stderr
+    if realtime == "enforce":
+        assert r.stdout.startswith("failed cannot run the 1 kHz loop at realtime priority 80")
+        assert "rtprio" in r.stdout and "plant.franka.priority: 0" in r.stdout
+    else:
+        assert r.stdout.strip() == "got 0 False"
+        assert "runs at normal priority: realtime priority 80 was refused" in r.stderr

@@ -34,9 +34,13 @@ from __future__ import annotations
 
 import gc
 import importlib
+import json
 import logging
+import os
 import socket
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -45,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from ilc_pin.config.sections import Config, FrankaCfg
+from ilc_pin import errors
 from ilc_pin.errors import ConfigError
 from ilc_pin.io.measured import MeasuredLog
 from ilc_pin.session.external import ROBOT_DIR, Command, RobotFailed
@@ -83,6 +88,33 @@ def import_client(client: str = "pylibfranka") -> ModuleType:
             f"'{client}', which is not installed ({exc}). Install the optional extra: "
             "pip install 'ilc_pin[franka]' (it installs pylibfranka); to test "
             "without an arm, 'ilc_pin[test]' adds the franky-sim simulator") from None
+
+
+def check_franky() -> None:
+    """ConfigError naming the extra unless franky-control imports, tried in a child process
+    (its libfranka cannot be loaded next to pylibfranka's in this one)."""
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-c", "import franky"], capture_output=True,
+                       text=True, timeout=60)
+    if r.returncode != 0:
+        last = (r.stderr.strip().splitlines() or [f"exit code {r.returncode}"])[-1]
+        raise ConfigError(
+            "'plant.franka.homing': franky moves the arm to q0 with franky-control, which "
+            f"cannot be imported ({errors.cut(last)}). Install the optional extra: pip "
+            "install 'ilc_pin[franka]' (it installs pylibfranka and franky-control), or set "
+            "plant.franka.homing: torque")
+
+
+def check_clients(cfg: Config) -> None:
+    """ConfigError naming the extra unless the libraries the config needs are installed:
+    the libfranka binding, and franky-control for `homing: franky`."""
+    fc = cfg.plant.franka
+    assert fc is not None
+    import_client(fc.client)
+    if fc.homing == "franky":
+        check_franky()
 
 
 def check_config(cfg: Config, nv: int) -> None:
@@ -176,7 +208,7 @@ class Recording:
     q: list[Any] = field(default_factory=list)
     dq: list[Any] = field(default_factory=list)
     tau_J: list[Any] = field(default_factory=list)
-    tau: list[np.ndarray] = field(default_factory=list)
+    tau: list[list[float]] = field(default_factory=list)
     tick: list[float] = field(default_factory=list)
     index: list[int] = field(default_factory=list)
     #: wall and robot time [s] of the move to q0 (home_*) and wall time of the trial
@@ -207,6 +239,40 @@ def longest_gap(index: np.ndarray, N: int) -> int:
     return int((ends - starts).max()) if len(starts) else 0
 
 
+@contextmanager
+def realtime_priority(priority: int, enforce: bool, warn: bool = True) -> Iterator[int]:
+    """Run the block under SCHED_FIFO at `priority` (1-99) and give back the priority it
+    got: `priority`, or 0 where the operating system refuses (then RobotFailed if
+    `enforce`, else a warning if `warn`). The previous policy is restored after the block, so the
+    learning update between trials never runs at realtime priority."""
+    if priority == 0:
+        yield 0
+        return
+    setter = getattr(os, "sched_setscheduler", None)
+    try:
+        if setter is None:
+            raise PermissionError("this operating system has no SCHED_FIFO")
+        before = os.sched_getscheduler(0), os.sched_getparam(0)
+        setter(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as exc:
+        how = ("run as root, or allow realtime priorities (an `rtprio 99` line for your user "
+               "in /etc/security/limits.conf, then log in again)")
+        if enforce:
+            raise RobotFailed(
+                f"cannot run the 1 kHz loop at realtime priority {priority} ({exc}): {how}; "
+                "or set plant.franka.priority: 0 (normal scheduling, only for a "
+                "simulator)") from None
+        if warn:
+            log.warning("the 1 kHz loop runs at normal priority: realtime priority %d was "
+                        "refused (%s); %s", priority, exc, how)
+        yield 0
+        return
+    try:
+        yield priority
+    finally:
+        os.sched_setscheduler(0, before[0], before[1])
+
+
 class FrankaArm:
     """The player of `plant.type: franka`: `arm(command)` homes the arm to the command's
     q0, plays it and returns the measured log; `close()` (or `with`) releases the arm."""
@@ -218,6 +284,7 @@ class FrankaArm:
         self.plf = import_client(cfg.client)
         self.robot: Any = None
         self.model: Any = None
+        self._warned = False  # the warning that realtime priority was refused, given
 
     def __enter__(self) -> FrankaArm:
         return self
@@ -287,26 +354,92 @@ class FrankaArm:
             f"machine raise plant.franka.retries. Raw states in {ROBOT_DIR}/")
 
     def _attempt(self, command: Command) -> Recording:
+        c = self.cfg
+        wall = time.perf_counter()
+        if c.homing == "franky":
+            self._home_franky(command.q0)
         self._connect()
-        if self.cfg.recover:
+        if c.recover and c.homing == "torque":
             self.robot.automatic_error_recovery()
         ctl = self.robot.start_torque_control()
         Kp, Kv = np.asarray(command.Kp, float), np.asarray(command.Kv, float)
-        if self.cfg.interface == "joint_impedance":
-            Kp, Kv = np.diag(self.cfg.stiffness), np.diag(self.cfg.damping)
-        wall = time.perf_counter()
-        self._home(ctl, command.q0, np.diag(HOME_K), np.diag(HOME_D))
-        home_wall = time.perf_counter() - wall
-        collecting = gc.isenabled()
-        gc.disable()  # no collector pause inside the 1 kHz loop (the trial allocates little)
-        try:
-            rec = self._trial(ctl, command, Kp, Kv)
-        finally:
-            if collecting:
-                gc.enable()
+        if c.interface == "joint_impedance":
+            Kp, Kv = np.diag(c.stiffness), np.diag(c.damping)
+        with realtime_priority(c.priority, c.realtime == "enforce",
+                               warn=not self._warned) as priority:
+            self._warned = self._warned or priority < c.priority
+            if c.homing == "torque":
+                self._home(ctl, command.q0, np.diag(HOME_K), np.diag(HOME_D))
+            else:
+                self._start_at(ctl, command.q0)
+            home_wall = time.perf_counter() - wall
+            collecting = gc.isenabled()
+            gc.disable()  # no collector pause inside the 1 kHz loop (it allocates little)
+            try:
+                rec = self._trial(ctl, command, Kp, Kv)
+            finally:
+                if collecting:
+                    gc.enable()
         rec.timing = {"home_wall_s": home_wall, "home_robot_s": self._home_robot,
-                      "trial_wall_s": time.perf_counter() - wall - home_wall}
+                      "trial_wall_s": time.perf_counter() - wall - home_wall,
+                      "priority": float(priority)}
         return rec
+
+    def _home_franky(self, q0: np.ndarray) -> None:
+        """The move to q0 through franky-control's JointMotion, in a child process
+        (`franky_home.py`); the pylibfranka connection is released for it."""
+        import subprocess
+        import sys
+
+        c = self.cfg
+        self.close()
+        argv = [sys.executable, str(Path(__file__).with_name("franky_home.py")), c.host,
+                c.realtime, f"{c.speed_factor:.17g}", "1" if c.recover else "0",
+                f"{c.start_tolerance:.17g}", f"{c.settle_time:.17g}",
+                *(f"{x:.17g}" for x in q0)]
+        # the longest move (every joint across its whole range) at the speed factor, twice,
+        # plus the wait at q0 and the child's start
+        limit = 2.0 * quintic_time(np.full(7, 2 * np.pi), c.speed_factor) + c.settle_time + 15.0
+        try:
+            r = subprocess.run(argv, capture_output=True, text=True, timeout=limit)
+        except subprocess.TimeoutExpired:
+            raise RobotFailed(f"the move to q0 through franky-control did not end within "
+                              f"{limit:.0f} s; check the arm and plant.franka.host") from None
+        try:
+            out = json.loads(r.stdout.strip().splitlines()[-1])
+        except (IndexError, ValueError):
+            out = {"error": errors.cut(r.stderr.strip() or f"exit code {r.returncode}")}
+        if "error" in out:
+            raise RobotFailed(f"the move to q0 through franky-control failed: {out['error']}")
+        self._home_robot = float("nan")  # the move is outside pylibfranka's robot time
+        log.info("trial move to q0 through franky-control: %.2f s, then %.2f s at rest",
+                 float(out["move_s"]), float(out["settle_s"]))
+
+    def _start_at(self, ctl: Any, q0: np.ndarray) -> None:
+        """After a move to q0 outside this control (franky-control): the trial starts from
+        the first state of the torque control, which must be at rest within the start
+        tolerance."""
+        state, _ = ctl.readOnce()
+        q, dq = np.array(state.q), np.array(state.dq)
+        self._check_start(ctl, q0, q, dq, np.diag(HOME_K), np.diag(HOME_D))
+        self._held = np.zeros(7)
+        self._state = state
+
+    def _check_start(self, ctl: Any, q0: np.ndarray, q: np.ndarray, dq: np.ndarray,
+                     Kp: np.ndarray, Kv: np.ndarray) -> None:
+        """RobotFailed, after a last command that holds the arm, unless it is within the
+        start tolerance of q0 and at rest."""
+        c = self.cfg
+        err = float(np.max(np.abs(q0 - q)))
+        if err > c.start_tolerance or np.max(np.abs(dq)) > 10 * REST_SPEED:
+            j = int(np.argmax(np.abs(q0 - q)))
+            ctl.writeOnce(self._finished(Kp @ (q0 - q) - Kv @ dq))
+            raise RobotFailed(
+                f"the arm did not come to rest at q0: after the move and {c.settle_time:g} s "
+                f"at q0 it is {err:.4g} rad from q0 at joint {self.names[j]} (largest speed "
+                f"{np.max(np.abs(dq)):.3g} rad/s; plant.franka.start_tolerance "
+                f"{c.start_tolerance:g} rad). Check that nothing blocks the arm, or raise "
+                "plant.franka.settle_time / start_tolerance")
 
     def _home(self, ctl: Any, q0: np.ndarray, Kp: np.ndarray, Kv: np.ndarray) -> None:
         """Move to q0 and wait there at rest; RobotFailed if it ends outside the tolerance
@@ -337,15 +470,7 @@ class FrankaArm:
             state, _ = ctl.readOnce()
         self._held = integral  # handed to the trial's first ticks, then faded out
         self._home_robot = state.time.to_sec() - t0
-        j = int(np.argmax(np.abs(q0 - q)))
-        if err > c.start_tolerance or np.max(np.abs(dq)) > 10 * REST_SPEED:
-            ctl.writeOnce(self._finished(Kp @ (q0 - q) - Kv @ dq))
-            raise RobotFailed(
-                f"the arm did not come to rest at q0: after the move and {c.settle_time:g} s "
-                f"at q0 it is {err:.4g} rad from q0 at joint {self.names[j]} (largest speed "
-                f"{np.max(np.abs(dq)):.3g} rad/s; plant.franka.start_tolerance "
-                f"{c.start_tolerance:g} rad). Check that nothing blocks the arm, or raise "
-                "plant.franka.settle_time / start_tolerance")
+        self._check_start(ctl, q0, q, dq, Kp, Kv)
         self._state = state
 
     def _finished(self, tau: np.ndarray) -> Any:
@@ -360,18 +485,32 @@ class FrankaArm:
         Per tick: tau = base_k - [Kp Kv] [q; q_dot] (+ Coriolis), base_k = command_k +
         Kp q_ref_k + Kv v_ref_k (+ the homing's integral torque, faded out over 0.1 s),
         precomputed; from sample N on, base_N without the command (hold at the end)."""
-        plf = self.plf
         N = len(command.command)
         base = np.asarray(command.q_ref, float) @ Kp.T + np.asarray(command.v_ref, float) @ Kv.T
         base[:N] += np.asarray(command.command, float)
         n_fade = min(N, 100)
         base[:n_fade] += np.linspace(1.0, 0.0, n_fade)[:, None] * self._held[None, :]
+        return self._ticks(ctl, base, Kp, Kv)
+
+    def _ticks(self, ctl: Any, base: np.ndarray, Kp: np.ndarray, Kv: np.ndarray
+               ) -> Recording:
+        """The 1 kHz loop: tau_k = base_k - Kp q - Kv q_dot (+ the robot model's Coriolis
+        torque in joint impedance), base (N+1, 7) [N m] precomputed.
+
+        Diagonal gains (every shipped config) are applied in plain Python on the state's
+        lists: 21 float operations, two to three times faster than the same in numpy on
+        arrays of 7, whose call overhead dominates and whose tail grows with it (median 20
+        against 38 us, p99.9 90 against 140-280 us measured against franky-sim);
+        full matrices take one numpy matrix-vector product per tick."""
+        rows, N = base.tolist(), len(base) - 1
+        diagonal = not (np.any(Kp - np.diag(np.diag(Kp))) or np.any(Kv - np.diag(np.diag(Kv))))
+        kp, kv = np.diag(Kp).tolist(), np.diag(Kv).tolist()
         K = np.ascontiguousarray(np.hstack([Kp, Kv]))
         coriolis = self.model.coriolis if self.model is not None else None
         rec = Recording()
         state = self._state
         t0 = state.time.to_sec()
-        perf, array, Torques = time.perf_counter, np.array, plf.Torques
+        perf, array, Torques, joints = time.perf_counter, np.array, self.plf.Torques, range(7)
         ticks, times, index, qs, dqs, taus, tau_Js = (rec.tick, rec.time, rec.index, rec.q,
                                                       rec.dq, rec.tau, rec.tau_J)
         while True:
@@ -379,10 +518,15 @@ class FrankaArm:
             t = state.time.to_sec()
             k = int(round((t - t0) * 1000.0))
             q, dq = state.q, state.dq
-            tau = base[k if k < N else N] - K @ array(q + dq)
+            if diagonal:
+                row = rows[k if k < N else N]
+                tau = [row[i] - kp[i] * q[i] - kv[i] * dq[i] for i in joints]
+            else:
+                tau = (base[k if k < N else N] - K @ array(q + dq)).tolist()
             if coriolis is not None:
-                tau += array(coriolis(state))
-            cmd = Torques(tau.tolist())
+                c = coriolis(state)
+                tau = [tau[i] + c[i] for i in joints]
+            cmd = Torques(tau)
             if k >= N:
                 cmd.motion_finished = True
             ticks.append(perf() - start)
