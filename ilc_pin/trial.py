@@ -32,6 +32,9 @@ class Trial:
     measured trial: "motion" when the time at which its log was read was found by matching
     the motion (its J is relative to a start found from the motion, `MOTION_MARK`),
     "stamps" when it was read at the command's start; None for a simulated trial.
+    purpose: "learning" (a trial of the learned feedforward) or "probe" (a trial played only
+    to measure the plant's response for a model-free update, `learning/model_free.py`; not
+    a learning iteration).
     """
 
     index: int
