@@ -32,6 +32,9 @@ class Trial:
     measured trial: "motion" when the time at which its log was read was found by matching
     the motion (its J is relative to a start found from the motion, `MOTION_MARK`),
     "stamps" when it was read at the command's start; None for a simulated trial.
+    purpose: "learning" (a trial of the learned feedforward) or "probe" (a trial played only
+    to measure the plant's response for a model-free update, `learning/model_free.py`; not
+    a learning iteration).
     """
 
     index: int
@@ -49,6 +52,7 @@ class Trial:
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     phase: str = "tracking"
     J_relative_to: str | None = None
+    purpose: str = "learning"
 
     @property
     def N(self) -> int:
@@ -57,6 +61,10 @@ class Trial:
     @property
     def m(self) -> int:
         return self.e.shape[1] // 2
+
+
+#: The purposes a trial may have (`Trial.purpose`).
+PURPOSES = ("learning", "probe")
 
 
 def tracking_cost(t: np.ndarray, e: np.ndarray) -> float:

@@ -9,7 +9,8 @@ Layout of a result folder:
         y, r, e (N+1, 2m), J (), diverged (), phase (), index (), extra_<name>
         per-sample series, and for a measured trial J_relative_to () ("motion": its J is
         relative to a start found from the motion; "stamps"; absent in a simulated trial
-        and in files written before it existed, which readers skip)
+        and in files written before it existed, which readers skip), and for a probe trial
+        of model-free ILC purpose () ("probe"; absent: "learning")
     DIR/.lock                  the writer's lock (`lock.folder_lock`)
 
 `summary.json` is rewritten after every trial ("stop_reason": "running" until the run ends,
@@ -42,7 +43,7 @@ from ilc_pin.safe_fs import write_failure
 from ilc_pin.errors import ResultsError
 from ilc_pin.store.npz import npz_bytes
 from ilc_pin.config.safe_yaml import dump_yaml
-from ilc_pin.trial import J_RELATIVE_TO, Trial
+from ilc_pin.trial import J_RELATIVE_TO, PURPOSES, Trial
 from ilc_pin.store.writer import Writer
 
 log = logging.getLogger(__name__)
@@ -109,6 +110,8 @@ def write_trial(directory: Path, trial: Trial, writer: Writer | None = None) -> 
                "phase": np.str_(trial.phase), "index": np.int64(trial.index)}
     if trial.J_relative_to is not None:  # a member older readers do not look for
         arrays["J_relative_to"] = np.str_(trial.J_relative_to)
+    if trial.purpose != "learning":  # learning trials stay as before (older readers)
+        arrays["purpose"] = np.str_(trial.purpose)
     data = npz_bytes(arrays)
     return atomic_write(trial_path(directory, trial.index), lambda f: f.write(data), ".npz",
                         writer, directory)
@@ -319,6 +322,7 @@ def _load(path: Path) -> Trial:
             extra = {k[len("extra_"):]: z[k] for k in z.files if k.startswith("extra_")}
             scalars = {k: z[k] for k in SCALARS}
             mark = z["J_relative_to"] if "J_relative_to" in z.files else None
+            purpose = z["purpose"] if "purpose" in z.files else np.str_("learning")
     except ValueError as exc:
         raise damaged(path, str(exc)) from exc
     # np.load of a damaged file raises whatever its decoders meet (BadZipFile, EOFError,
@@ -333,9 +337,12 @@ def _load(path: Path) -> Trial:
     if mark is not None and (mark.shape != () or mark.dtype.kind != "U"
                              or str(mark) not in J_RELATIVE_TO):
         raise damaged(path, f"its J_relative_to is not one of {', '.join(J_RELATIVE_TO)}")
+    if purpose.shape != () or purpose.dtype.kind != "U" or str(purpose) not in PURPOSES:
+        raise damaged(path, f"its purpose is not one of {', '.join(PURPOSES)}")
     return Trial(int(scalars["index"]), *(np.asarray(a, float) for a in fields),
                  J=float(scalars["J"]), diverged=bool(scalars["diverged"]), extra=extra,
-                 phase=str(scalars["phase"]), J_relative_to=None if mark is None else str(mark))
+                 phase=str(scalars["phase"]), J_relative_to=None if mark is None else str(mark),
+                 purpose=str(purpose))
 
 
 def _inconsistency(t: Trial, index: int | None) -> str | None:
