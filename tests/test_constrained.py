@@ -121,6 +121,37 @@ def test_the_update_is_the_minimiser_cvxpy_finds_for_the_same_qp() -> None:
     np.testing.assert_allclose(du, d.value, rtol=0, atol=1e-5 * np.abs(d.value).max())
 
 
+def test_the_active_set_method_finds_the_interior_point_solvers_minimiser() -> None:
+    learner, trial = case()
+    b = tight_bounds(learner, trial)
+    for bounds in (cq.Bounds(effort=b.effort), cq.Bounds(rate=b.rate)):
+        fast = ConstrainedNormOptimal(learner, Q, R, None, bounds)
+        du = fast.delta(trial)
+        piqp = ConstrainedNormOptimal(learner, Q, R, None, bounds)
+        piqp.active_set = False
+        ref = piqp.delta(trial)
+        assert fast.steps[0] > 0 and piqp.steps == [0]  # each by its own method
+        np.testing.assert_allclose(du, ref, rtol=0, atol=1e-7 * np.abs(ref).max())
+        # warm-started from its own active set, the same QP takes one step
+        assert np.array_equal(fast.delta(trial), du) or np.abs(fast.delta(trial) - du).max() < 1e-12
+        assert fast.steps[-1] == 1
+
+
+def test_with_no_row_active_the_active_set_step_is_the_unconstrained_update() -> None:
+    from ilc_pin.learning.active_set import ActiveSet
+
+    learner, trial = case()
+    update = ConstrainedNormOptimal(learner, Q, R, None, tight_bounds(learner, trial))
+    lin = Linearizer(learner)(trial)
+    st = update._structure(lin, trial)
+    vec = update._vectors(st, lin, trial)
+    solver = ActiveSet(st, lin, update.feedback_jacobian(lin, trial), update.P_in, Q, R,
+                       np.zeros((2, 2)))
+    z, _ = solver.equality_qp(np.zeros(len(vec.l), np.int8), vec)
+    np.testing.assert_allclose(cq.split(st, z)[0], unconstrained(learner, trial), rtol=0,
+                               atol=1e-8)
+
+
 def ex1b(constraints: dict, **learning) -> dict:
     data = config_data(NOILC / "ex1b_noilc.yaml")
     data["learning"]["updates"][0] |= {"constraints": constraints} | learning
@@ -165,7 +196,9 @@ def test_an_infeasible_qp_is_reported_with_the_solvers_status() -> None:
 def test_a_qp_the_solver_cannot_solve_ends_the_run_as_solver_failed(tmp_path) -> None:
     cfg = config(ex1b({"effort": [6.0, 6.0]}), NOILC)
     experiment = build_experiment(cfg)
-    experiment.loop.phases[0].updates[0].max_iter = 2  # too few for this QP
+    update = experiment.loop.phases[0].updates[0]
+    update.active_set = False  # the interior-point solver's failure path
+    update.max_iter = 2  # too few for this QP
     summary = experiment.loop.run(tmp_path, cfg.resolved())
     assert summary["stop_reason"] == "solver_failed"
     assert "PIQP status PIQP_MAX_ITER_REACHED after 2 iterations" in summary["stop_detail"]

@@ -20,6 +20,7 @@ import numpy as np
 
 from ilc_pin.errors import LinearizationError, SolverError
 from ilc_pin.learning import constrained_qp as cq
+from ilc_pin.learning.active_set import ActiveSet
 from ilc_pin.learning.base import LearnerModel
 from ilc_pin.learning.linearization import Linearization
 from ilc_pin.learning.norm_optimal import NormOptimal, riccati_apply
@@ -94,6 +95,11 @@ class ConstrainedNormOptimal(NormOptimal):
         self.max_iter = 250
         self._qp: tuple[Linearization, np.ndarray, cq.Structure, PiqpSolver | None] | None = None
         self.qp_solves = 0
+        #: solve by the active-set method first (active_set.py), PIQP where it does not apply
+        self.active_set = True
+        #: per QP solved: the active-set method's Riccati steps (0: solved by PIQP)
+        self.steps: list[int] = []
+        self._as: tuple[cq.Structure, ActiveSet] | None = None
         super().__init__(learner, Q, R, S, "riccati", along)
         self.P_in = np.eye(learner.nv) if learner.input_gain is None else learner.input_gain
 
@@ -104,9 +110,10 @@ class ConstrainedNormOptimal(NormOptimal):
         du = self.unconstrained(trial, lin)
         st = self._structure(lin, trial)
         vec = self._vectors(st, lin, trial)
-        if self.within(st, vec, cq.stack(du, cq.rollout(lin, du))):
+        z0 = cq.stack(du, cq.rollout(lin, du))
+        if self.within(st, vec, z0):
             return du
-        return self.solve_qp(lin, trial, st, vec)
+        return self.solve_qp(lin, trial, st, vec, z0)
 
     def unconstrained(self, trial: Trial, lin: Linearization | None = None) -> np.ndarray:
         """The unconstrained norm-optimal du (`NormOptimal` without its projection onto
@@ -119,17 +126,41 @@ class ConstrainedNormOptimal(NormOptimal):
         return self.solve(lin, e, u, self.Q, self.R, self.S)
 
     def solve_qp(self, lin: Linearization, trial: Trial, st: cq.Structure | None = None,
-                 vec: cq.Vectors | None = None) -> np.ndarray:
-        """du from the QP (also where the unconstrained du is within the bounds)."""
+                 vec: cq.Vectors | None = None, z0: np.ndarray | None = None) -> np.ndarray:
+        """du from the QP (also where the unconstrained du is within the bounds); z0: the
+        unconstrained solution if already computed."""
         st = self._structure(lin, trial) if st is None else st
         vec = self._vectors(st, lin, trial) if vec is None else vec
         assert self._qp is not None
+        self.qp_solves += 1
+        if self.active_set and np.linalg.cond(self.P_in) < 1e12:
+            z0 = self._z0(lin, trial) if z0 is None else z0
+            found = self._active_set(lin, trial).solve(vec, z0)
+            if found is not None:
+                self.steps.append(found.steps)
+                return cq.split(st, found.z)[0]
+        self.steps.append(0)
         solver = self._qp[3]
         if solver is None:
             solver = PiqpSolver(st, vec, self.eps, self.max_iter)
             self._qp = self._qp[:3] + (solver,)
-        self.qp_solves += 1
         return cq.split(st, solver.solve(vec))[0]
+
+    def _z0(self, lin: Linearization, trial: Trial) -> np.ndarray:
+        du = self.unconstrained(trial, lin)
+        return cq.stack(du, cq.rollout(lin, du))
+
+    def _active_set(self, lin: Linearization, trial: Trial) -> ActiveSet:
+        """The active-set solver of the current structure (kept with it: its last active
+        set is the next update's warm start)."""
+        assert self._qp is not None
+        if self._as is None or self._as[0] is not self._qp[2]:
+            solver = ActiveSet(self._qp[2], lin, self._qp[1], self.P_in, self.Q, self.R,
+                               self.S)
+            if self._as is not None:  # a new linearization: the same rows, the last set
+                solver.W = self._as[1].W
+            self._as = (self._qp[2], solver)
+        return self._as[1]
 
     def within(self, st: cq.Structure, vec: cq.Vectors, z: np.ndarray) -> bool:
         """Whether z meets every bound of the QP (to FEASIBILITY_TOL)."""

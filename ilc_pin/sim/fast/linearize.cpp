@@ -260,6 +260,85 @@ void riccati_apply_into(const bp::object &A_obj, const bp::object &B_obj,
   }
 }
 
+// lq: the time-varying affine LQ problem of ilc_pin.learning.lq.lq_python (the same
+// recursion in the same order): A (N, n, n), B (N, n, m), c (N, n), H (N, n+m, n+m),
+// h (N, n+m), H_N (n, n), h_N (n) -> states x_1..x_N (N, n) and inputs w (N, m).
+void lq_into(const bp::object &A_obj, const bp::object &B_obj, const bp::object &c_obj,
+             const bp::object &H_obj, const bp::object &h_obj, const bp::object &HN_obj,
+             const bp::object &hN_obj, const bp::object &x_obj, const bp::object &w_obj)
+{
+  const Py_ssize_t N = bp::len(B_obj);
+  if (N < 1)
+    raise(PyExc_ValueError, "lq_into needs at least one sample");
+  const Py_ssize_t n = bp::len(B_obj[0]), m = bp::len(B_obj[0][0]), z = n + m;
+  const Array A(A_obj, "A", {N, n, n}, false), B(B_obj, "B", {N, n, m}, false);
+  const Array c(c_obj, "c", {N, n}, false), H(H_obj, "H", {N, z, z}, false);
+  const Array h(h_obj, "h", {N, z}, false), HN(HN_obj, "H_N", {n, n}, false);
+  const Array hN(hN_obj, "h_N", {n}, false);
+  const Array x(x_obj, "x", {N, n}, true), w(w_obj, "w", {N, m}, true);
+  bool ok = true;
+  {
+    NoGil no_gil;
+    using Map = Eigen::Map<const RowMat>;
+    using VMap = Eigen::Map<const Vec>;
+    std::vector<Mat> K(N);
+    std::vector<Vec> kff(N);
+    Mat P = Map(HN.data(), n, n), PA(n, n), PB(n, m), Qxx(n, n), Qwx(m, n), Qww(m, m);
+    Vec p = VMap(hN.data(), n), pc(n), qw(m);
+    for (Py_ssize_t k = N - 1; k >= 0 && ok; --k)
+    {
+      const Map Ak(A.data() + k * n * n, n, n), Bk(B.data() + k * n * m, n, m);
+      const Map Hk(H.data() + k * z * z, z, z);
+      const VMap hk(h.data() + k * z, z), ck(c.data() + k * n, n);
+      PA.noalias() = P * Ak;
+      PB.noalias() = P * Bk;
+      pc = p;
+      pc.noalias() += P * ck;
+      Qxx = Hk.topLeftCorner(n, n);
+      Qxx.noalias() += Ak.transpose() * PA;
+      Qwx = Hk.bottomLeftCorner(m, n);
+      Qwx.noalias() += Bk.transpose() * PA;
+      Qww = Hk.bottomRightCorner(m, m);
+      Qww.noalias() += Bk.transpose() * PB;
+      qw = hk.tail(m);
+      qw.noalias() += Bk.transpose() * pc;
+      Eigen::LLT<Mat> llt(Qww);
+      if (llt.info() != Eigen::Success)
+      {
+        ok = false;
+        break;
+      }
+      K[k] = -llt.solve(Qwx);
+      kff[k] = -llt.solve(qw);
+      P = Qxx;
+      P.noalias() += Qwx.transpose() * K[k];
+      P = 0.5 * (P + P.transpose()).eval();
+      Vec p_next = hk.head(n);
+      p_next.noalias() += Ak.transpose() * pc;
+      p_next.noalias() += Qwx.transpose() * kff[k];
+      p = p_next;
+    }
+    if (ok)
+    {
+      Vec xk = Vec::Zero(n), wk(m), xn(n);
+      for (Py_ssize_t k = 0; k < N; ++k)
+      {
+        const Map Ak(A.data() + k * n * n, n, n), Bk(B.data() + k * n * m, n, m);
+        wk = kff[k];
+        wk.noalias() += K[k] * xk;
+        xn = VMap(c.data() + k * n, n);
+        xn.noalias() += Ak * xk;
+        xn.noalias() += Bk * wk;
+        xk = xn;
+        Eigen::Map<Vec>(w.data() + k * m, m) = wk;
+        Eigen::Map<Vec>(x.data() + k * n, n) = xk;
+      }
+    }
+  }
+  if (!ok)
+    raise(PyExc_ArithmeticError, "lq_into: a Qww is not positive definite");
+}
+
 BOOST_PYTHON_MODULE(_linearize)
 {
   bp::def("step_jacobians_into", &step_jacobians_into,
@@ -271,4 +350,7 @@ BOOST_PYTHON_MODULE(_linearize)
   bp::def("riccati_apply_into", &riccati_apply_into,
           (bp::arg("A"), "B", "C", "Q", "S", "K", "L", "e", "u", "du"),
           "The affine sweep and forward pass of the Riccati solution into du.");
+  bp::def("lq_into", &lq_into,
+          (bp::arg("A"), "B", "c", "H", "h", "H_N", "h_N", "x", "w"),
+          "The time-varying affine LQ problem's minimiser into x, w.");
 }

@@ -113,3 +113,18 @@ def riccati(A: np.ndarray, B: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.nd
     """`norm_optimal.riccati_python` compiled (`riccati_gains`, then `riccati_apply`): du,
     shape (N, nv). Raises BuildError if the module is unavailable."""
     return riccati_apply(A, B, C, Q, S, *riccati_gains(A, B, C, Q, R, S), e, u)
+
+
+def lq(A: np.ndarray, B: np.ndarray, c: np.ndarray, H: np.ndarray, h: np.ndarray,
+       H_N: np.ndarray, h_N: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`lq.lq_python` compiled: (x_1..x_N (N, n), w (N, m)). Raises
+    numpy.linalg.LinAlgError if a Qww is not positive definite, BuildError if the module
+    is unavailable."""
+    module = _load()
+    N, n, m = np.shape(B)
+    x, w = np.empty((N, n)), np.empty((N, m))
+    try:
+        module.lq_into(*(_array(v) for v in (A, B, c, H, h, H_N, h_N)), x, w)
+    except ArithmeticError as exc:
+        raise np.linalg.LinAlgError(str(exc)) from exc
+    return x, w

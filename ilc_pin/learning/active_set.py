@@ -1,0 +1,263 @@
+"""The constrained update's QP by a primal-dual active-set method whose every step is one
+Riccati recursion (`lq.py`), warm-started from the last update's active set.
+
+The effort and rate bounds are bounds on the applied input's change a_k = P du_k + K_k dx_k
+(`constrained_qp.py`). For a guess W of the active rows (each at its upper or lower bound)
+the QP with those rows as equalities is an LQ problem once the fixed parts of a are
+eliminated: with a_k the input (du_k = P^-1 (a_k - K_k dx_k)) and, when there is a rate
+bound, the state x_k = (dx_k, a_{k-1}) augmented by the last input,
+
+    a_kj = bound - c_kj                          (effort row (k, j) in W)
+    a_kj = a_{k-1,j} + bound dT - (c_kj - c_{k-1,j})   (rate row (k-1, j) in W)
+    a_kj = w_kj                                  (free)
+
+which `lq.lq_solve` solves in O(N (nx + 2 nv)^3). The multipliers of the rows in W follow
+from the gradient of the cost in a (one adjoint sweep) by a sparse least-squares solve.
+Then (Hintermueller, Ito and Kunisch's primal-dual active-set step) W becomes the rows
+of W whose multiplier has the right sign plus the rows the solution violates; when W no
+longer changes, the solution meets every bound and every multiplier has its sign: it is
+the QP's minimiser (the KKT conditions hold; the QP is convex).
+
+Not handled here (`solve` returns None and the caller falls back to the interior-point
+solver): a joint whose effort row and the rate row into it are both in W (the input would
+be fixed twice), a violated position or velocity bound (a state constraint), an input gain
+P that is not invertible, and no convergence within `max_iter` steps.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import spsolve
+
+from ilc_pin.learning import constrained_qp as cq
+from ilc_pin.learning.linearization import Linearization
+from ilc_pin.learning.lq import lq_solve
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Result:
+    """z: the QP variable (constrained_qp.stack order); W: the active rows of G, +1 at the
+    upper bound, -1 at the lower, 0 free, shape (rows,); steps: Riccati solves taken."""
+
+    z: np.ndarray
+    W: np.ndarray
+    steps: int
+
+
+class ActiveSet:
+    """The active-set solver of one QP structure (one linearization and its weights).
+
+    lin: the linearization; K_x: d u_fb / dx_k, (N, nv, nx); P_in: input gain (nv, nv);
+    Q, R, S: the norm-optimal weights; st: the structure of `constrained_qp.structure`."""
+
+    def __init__(self, st: cq.Structure, lin: Linearization, K_x: np.ndarray,
+                 P_in: np.ndarray, Q: np.ndarray, R: np.ndarray, S: np.ndarray,
+                 tol: float = 1e-9, max_iter: int = 30) -> None:
+        N, nv = st.N, st.nv
+        self.st, self.tol, self.max_iter = st, tol, max_iter
+        self.rate = st.rate_rows > 0
+        self.effort = st.effort_rows > 0
+        self.Pinv = np.linalg.inv(P_in)
+        self.RS = R + S
+        self.A, self.B = lin.A, lin.B
+        self.K = K_x.copy()
+        self.K[0] = 0.0  # dx_0 = 0
+        self.BP = self.B @ self.Pinv  # (N, nx, nv)
+        self.A_cl = self.A - self.BP @ self.K  # dx_{k+1} in (dx_k, a_k)
+        self.CQC = np.swapaxes(lin.C, 1, 2) @ Q @ lin.C  # (N+1, nx, nx)
+        # the rows of G in a: effort rows a_k, rate rows a_{k+1} - a_k
+        I = sp.eye(N * nv, format="csr")
+        D = (I[nv:] - I[:-nv]).tocsr()
+        self.Ga = sp.vstack([m for m, on in ((I, self.effort), (D, self.rate)) if on],
+                            format="csr")
+        self.W: np.ndarray | None = None  # the last update's active set
+        self.warm = True  # start from it (else from the rows z0 violates)
+
+    # ---- the outer loop ---------------------------------------------------------------
+    def solve(self, vec: cq.Vectors, z0: np.ndarray) -> Result | None:
+        """The QP's minimiser for the trial's vectors, starting from the last update's
+        active set (`warm`), else from the rows the unconstrained z0 violates; None where
+        this method does not apply (module doc)."""
+        W = self.W if self.W is not None and self.warm else self.violated(
+            self.applied(z0), vec, np.zeros(len(vec.l), np.int8))
+        for step in range(1, self.max_iter + 1):
+            W = self.repaired(W)
+            sol = self.equality_qp(W, vec)
+            if sol is None:
+                return None
+            z, a = sol
+            mu = self.multipliers(W, z, a, vec)
+            keep = np.where(W * mu >= -self.tol * max(1.0, np.abs(mu).max(initial=0.0)), W, 0)
+            new = self.violated(self.Ga @ a.ravel(), vec, keep)
+            if np.array_equal(new, W):
+                if not self.states_within(z, vec):
+                    return None
+                self.W = W
+                return Result(z, W, step)
+            W = new
+        log.info("active set: no convergence in %d steps", self.max_iter)
+        return None
+
+    def applied(self, z: np.ndarray) -> np.ndarray:
+        """G z: the rows' values (a and its differences) of z."""
+        return self.st.G @ z
+
+    def violated(self, g: np.ndarray, vec: cq.Vectors, W: np.ndarray) -> np.ndarray:
+        """W plus the rows outside [l, h] by more than tol (at the side they leave)."""
+        out = W.copy()
+        out[(W == 0) & (g > vec.h + self.tol)] = 1
+        out[(W == 0) & (g < vec.l - self.tol)] = -1
+        return out
+
+    def states_within(self, z: np.ndarray, vec: cq.Vectors) -> bool:
+        return bool(np.all(z <= vec.x_ub + self.tol) and np.all(z >= vec.x_lb - self.tol))
+
+    # ---- one step: the QP with W as equalities ------------------------------------------
+    def equality_qp(self, W: np.ndarray,
+                    vec: cq.Vectors) -> tuple[np.ndarray, np.ndarray] | None:
+        """(z, a) of the QP with the rows of W as equalities, a: (N, nv); None if a joint's
+        input is fixed twice."""
+        st = self.st
+        N, nv, nx = st.N, st.nv, st.nx
+        fixed = self.fixed_inputs(W, vec)
+        if fixed is None:
+            return None
+        fixed_e, fixed_r, f = fixed
+        free = ~(fixed_e | fixed_r)
+        nr = nv if self.rate else 0
+        n = nx + nr
+        Pinv, Fm = self.Pinv, free.astype(float)
+        # du_k = M_k [x_k; w_k] + m0_k
+        M = np.zeros((N, nv, n + nv))
+        M[:, :, :nx] = -Pinv @ self.K
+        if nr:
+            M[:, :, nx:n] = Pinv[None] * fixed_r[:, None, :]
+        M[:, :, n:] = Pinv[None] * Fm[:, None, :]
+        m0 = f @ Pinv.T
+        A = np.zeros((N, n, n))
+        A[:, :nx, :nx] = self.A_cl
+        Bh = np.zeros((N, n, nv))
+        Bh[:, :nx] = self.BP * Fm[:, None, :]
+        c = np.zeros((N, n))
+        c[:, :nx] = np.einsum("kij,kj->ki", self.BP, f)
+        if nr:
+            A[:, :nx, nx:] = self.BP * fixed_r[:, None, :]
+            idx = np.arange(nv)
+            A[:, nx + idx, nx + idx] = fixed_r
+            Bh[:, nx + idx, idx] = Fm
+            c[:, nx:] = f
+        cv = vec.c.reshape(N, st.ns)
+        su, qx = cv[:, :nv], cv[:, nv:]  # S u_k; -C_{k+1}^T Q e_{k+1}
+        H = np.swapaxes(M, 1, 2) @ self.RS @ M
+        H[1:, :nx, :nx] += self.CQC[1:N]
+        idx = np.arange(nv)
+        H[:, n + idx, n + idx] += 1.0 - Fm  # w_kj of a fixed input: no effect, held at 0
+        h = np.einsum("kji,kj->ki", M, m0 @ self.RS.T + su)
+        h[1:, :nx] += qx[:-1]
+        H_N = np.zeros((n, n))
+        H_N[:nx, :nx] = self.CQC[N]
+        h_N = np.zeros(n)
+        h_N[:nx] = qx[-1]
+        try:
+            x, w = lq_solve(A, B=Bh, c=c, H=H, h=h, H_N=H_N, h_N=h_N)
+        except np.linalg.LinAlgError:
+            return None
+        dx = x[:, :nx]
+        a = free * w + f
+        if nr:
+            a[1:] += fixed_r[1:] * x[:-1, nx:]
+        dx_prev = np.vstack([np.zeros((1, nx)), dx[:-1]])
+        du = (a - np.einsum("kij,kj->ki", self.K, dx_prev)) @ Pinv.T
+        return cq.stack(du, dx), a
+
+    def repaired(self, W: np.ndarray) -> np.ndarray:
+        """W without the rate rows of every run of them that links two inputs fixed by
+        effort rows (those rows are then constants: W cannot hold both)."""
+        st = self.st
+        if not (self.rate and self.effort):
+            return W
+        N, nv = st.N, st.nv
+        const = W[:st.effort_rows].reshape(N, nv) != 0
+        wr = W[st.effort_rows:].reshape(N - 1, nv) != 0
+        out = W.copy()
+        rate = out[st.effort_rows:].reshape(N - 1, nv)
+        for j in np.flatnonzero((const[1:] & wr).any(0) | (const[:-1] & wr).any(0)):
+            edges = np.diff(np.concatenate([[0], wr[:, j].astype(int), [0]]))
+            for k0, k1 in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+                if const[k0:k1 + 1, j].sum() > 1:
+                    rate[k0:k1, j] = 0
+        return out
+
+    def fixed_inputs(self, W: np.ndarray, vec: cq.Vectors
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Which inputs a_kj the rows of W fix, each (N, nv): `const` (a_kj = f_kj),
+        `chained` (a_kj = a_{k-1,j} + f_kj, by the rate row (k-1, j)), and f. A run of rate
+        rows that contains an effort row fixes every input of the run to a constant (from
+        that row along the run, both ways); None if a run holds two effort rows."""
+        st = self.st
+        N, nv = st.N, st.nv
+        bound = np.where(W > 0, vec.h, vec.l)
+        const = np.zeros((N, nv), bool)
+        f = np.zeros((N, nv))
+        if self.effort:
+            const = W[:st.effort_rows].reshape(N, nv) != 0
+            f[const] = bound[:st.effort_rows].reshape(N, nv)[const]
+        chained = np.zeros((N, nv), bool)
+        if not self.rate:
+            return const, chained, f
+        wr = W[st.effort_rows:].reshape(N - 1, nv) != 0
+        step = bound[st.effort_rows:].reshape(N - 1, nv)
+        chained[1:] = wr
+        f[1:][wr] = step[wr]
+        for j in np.flatnonzero((const[1:] & wr).any(0) | (const[:-1] & wr).any(0)):
+            edges = np.diff(np.concatenate([[0], wr[:, j].astype(int), [0]]))
+            for k0, k1 in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+                run = np.arange(k0, k1 + 1)  # the inputs the rate rows k0..k1-1 link
+                pinned = run[const[run, j]]
+                if len(pinned) == 0:
+                    continue
+                if len(pinned) > 1:
+                    return None  # `repaired` leaves none
+                ke = pinned[0]
+                f[ke, j] = bound[ke * nv + j]  # the effort row's (the rate row's was put there)
+                for s in range(ke + 1, k1 + 1):
+                    f[s, j] = f[s - 1, j] + step[s - 1, j]
+                for s in range(ke - 1, k0 - 1, -1):
+                    f[s, j] = f[s + 1, j] - step[s, j]
+                const[run, j], chained[run, j] = True, False
+        return const, chained, f
+
+    def multipliers(self, W: np.ndarray, z: np.ndarray, a: np.ndarray,
+                    vec: cq.Vectors) -> np.ndarray:
+        """The multipliers mu of the rows of W (0 elsewhere), shape (rows,), from the
+        gradient g of the cost in a: g + Ga_W^T mu_W = 0 (least squares)."""
+        g = self.gradient(z, vec)
+        rows = np.flatnonzero(W)
+        mu = np.zeros(len(W))
+        if len(rows):
+            Gt = self.Ga[rows].T.tocsc()
+            mu[rows] = spsolve((Gt.T @ Gt).tocsc(), -(Gt.T @ g.ravel()))
+        return mu
+
+    def gradient(self, z: np.ndarray, vec: cq.Vectors) -> np.ndarray:
+        """d cost / d a_k for the inputs a independent (the dynamics in a), (N, nv):
+        P^-T (RS du_k + S u_k + (B_k P^-1)^T... ) by the adjoint sweep."""
+        st = self.st
+        du, dx = cq.split(st, z)
+        cv = vec.c.reshape(st.N, st.ns)
+        y = du @ self.RS.T + cv[:, :st.nv]  # d cost / d du_k, direct
+        # lam_{k+1} = d cost / d dx_{k+1}: CQC dx + q + K^T (-P^-T y_{k+1}) + A_cl^T lam_{k+2}
+        r = np.einsum("kij,kj->ki", self.CQC[1:], dx) + cv[:, st.nv:]
+        r[:-1] -= np.einsum("kji,kj->ki", self.K[1:], y[1:] @ self.Pinv)
+        lam = np.empty_like(dx)
+        nxt = np.zeros(st.nx)
+        for k in range(st.N - 1, -1, -1):
+            nxt = r[k] + (self.A_cl[k + 1].T @ nxt if k + 1 < st.N else 0.0)
+            lam[k] = nxt
+        return (y + np.einsum("kji,kj->ki", self.B, lam)) @ self.Pinv
