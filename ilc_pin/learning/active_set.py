@@ -14,14 +14,18 @@ bound, the state x_k = (dx_k, a_{k-1}) augmented by the last input,
 which `lq.lq_solve` solves in O(N (nx + 2 nv)^3). The multipliers of the rows in W follow
 from the gradient of the cost in a (one adjoint sweep) by a sparse least-squares solve.
 Then (Hintermueller, Ito and Kunisch's primal-dual active-set step) W becomes the rows
-of W whose multiplier has the right sign plus the rows the solution violates; when W no
-longer changes, the solution meets every bound and every multiplier has its sign: it is
+of W whose multiplier has the right sign plus the rows the solution violates (once a W
+recurs, a cycle, the violated rows are added first and the wrong-signed dropped only when
+none is violated; a second cycle ends the method); when W no longer changes, the solution meets every bound and every multiplier has its sign: it is
 the QP's minimiser (the KKT conditions hold; the QP is convex).
 
 Not handled here (`solve` returns None and the caller falls back to the interior-point
 solver): a joint whose effort row and the rate row into it are both in W (the input would
 be fixed twice), a violated position or velocity bound (a state constraint), an input gain
-P that is not invertible, and no convergence within `max_iter` steps.
+P that is not invertible, and no convergence within `max_iter` steps or no progress
+(the number of rows that break the KKT conditions, violated outside W or of the wrong
+sign in it, not falling below its least for 4 steps): measured, the rate bounds of
+`benchmarks/constrained_update.py` are such a case.
 """
 
 from __future__ import annotations
@@ -86,6 +90,7 @@ class ActiveSet:
         this method does not apply (module doc)."""
         W = self.W if self.W is not None and self.warm else self.violated(
             self.applied(z0), vec, np.zeros(len(vec.l), np.int8))
+        seen, careful, changes = set(), False, []
         for step in range(1, self.max_iter + 1):
             W = self.repaired(W)
             sol = self.equality_qp(W, vec)
@@ -94,14 +99,28 @@ class ActiveSet:
             z, a = sol
             mu = self.multipliers(W, z, a, vec)
             keep = np.where(W * mu >= -self.tol * max(1.0, np.abs(mu).max(initial=0.0)), W, 0)
-            new = self.violated(self.Ga @ a.ravel(), vec, keep)
+            g = self.Ga @ a.ravel()
+            new = self.violated(g, vec, W if careful else keep)
+            if careful and np.array_equal(new, W):
+                new = keep  # nothing violated: now drop the rows of the wrong sign
             if np.array_equal(new, W):
                 if not self.states_within(z, vec):
                     return None
                 self.W = W
                 return Result(z, W, step)
+            if new.tobytes() in seen:  # a cycle: from now on add first, drop only then
+                if careful:
+                    break  # and again
+                careful = True
+            seen.add(new.tobytes())
+            # the KKT conditions' violations: rows violated outside W, of the wrong sign in it
+            changes.append(int(np.count_nonzero(self.violated(g, vec, W) != W)
+                               + np.count_nonzero(keep != W)))
+            if len(changes) > 4 and min(changes[-4:]) >= min(changes[:-4]):
+                break  # no progress
             W = new
-        log.info("active set: no convergence in %d steps", self.max_iter)
+        log.info("active set: no convergence in %d steps; the interior-point solver takes "
+                 "over", step)
         return None
 
     def applied(self, z: np.ndarray) -> np.ndarray:

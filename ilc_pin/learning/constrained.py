@@ -97,6 +97,8 @@ class ConstrainedNormOptimal(NormOptimal):
         self.qp_solves = 0
         #: solve by the active-set method first (active_set.py), PIQP where it does not apply
         self.active_set = True
+        #: start the active-set method from the last update's active set
+        self.warm_start = True
         #: per QP solved: the active-set method's Riccati steps (0: solved by PIQP)
         self.steps: list[int] = []
         self._as: tuple[cq.Structure, ActiveSet] | None = None
@@ -139,6 +141,9 @@ class ConstrainedNormOptimal(NormOptimal):
             if found is not None:
                 self.steps.append(found.steps)
                 return cq.split(st, found.z)[0]
+            self.active_set = False  # it did not converge: PIQP from now on
+            log.info("constrained update: the active-set method did not converge; PIQP "
+                     "solves this and the later updates")
         self.steps.append(0)
         solver = self._qp[3]
         if solver is None:
@@ -159,6 +164,7 @@ class ConstrainedNormOptimal(NormOptimal):
                                self.S)
             if self._as is not None:  # a new linearization: the same rows, the last set
                 solver.W = self._as[1].W
+            solver.warm = self.warm_start
             self._as = (self._qp[2], solver)
         return self._as[1]
 

@@ -1,0 +1,103 @@
+"""Time per constrained norm-optimal update at N = 2000, by solver, beside one trial's time.
+
+The two cases of benchmarks/constrained_study.py (N = 2000, 7 joints, 42 000 QP
+variables): "effort", configs/robot/panda_torque_circle.yaml with the effort bounds of
+joints 2 and 4 at 70 % of the peak the unconstrained law learns; "rate",
+configs/robot/panda_mujoco_torque.yaml with every joint's rate bound at 70 % of the
+unconstrained law's peak rate. The constrained learner (the default: the active-set
+method, warm-started from the last update's active set, PIQP where it does not apply)
+runs `--updates` updates; on each of its trials the same update is also taken
+
+- by PIQP alone (`active_set = False`; its setup kept across updates, as the law does),
+- by the active-set method started cold (from the rows the unconstrained step violates),
+
+each a separate update object on the same frozen linearization. Reported per update: the
+time of each [s], the active-set method's Riccati steps (0: it gave up and PIQP solved
+it), the largest |du - du_PIQP| [N m], and one trial's time (the median of 3 runs of the
+case's plant) with the ratio update / trial.
+
+    python benchmarks/constrained_update.py [--updates 5] [--case effort,rate] [--warmup 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from constrained_study import experiment, learn, peaks
+
+from ilc_pin.trial import Trial
+
+
+def timed(update, trial: Trial) -> tuple[np.ndarray, float]:  # type: ignore[no-untyped-def]
+    start = time.perf_counter()
+    du = update.delta(trial)
+    return du, time.perf_counter() - start
+
+
+def trial_time(ex) -> float:  # type: ignore[no-untyped-def]
+    times = []
+    for _ in range(3):
+        start = time.perf_counter()
+        ex.runner.run(0, ex.loop.initial_u_ff())
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def case(name: str, updates: int, warmup: int) -> None:
+    free = experiment(name, None)
+    dt = free.config.time.dt
+    u_peak, rate_peak = peaks(learn(free, warmup)[0], dt)
+    if name == "effort":
+        bound = free.robot.limits.tau_max.copy()
+        bound[[1, 3]] = 0.7 * u_peak[[1, 3]]
+        constraints = {"effort": bound.tolist()}
+    else:
+        constraints = {"effort": None, "rate": (0.7 * rate_peak).tolist()}
+    main_ex, piqp_ex, cold_ex = (experiment(name, constraints) for _ in range(3))
+    law, piqp, cold = (e.loop.phases[0].updates[0] for e in (main_ex, piqp_ex, cold_ex))
+    piqp.active_set = False
+    cold.warm_start = False
+    t_trial = trial_time(main_ex)
+    print(f"\n## case {name} (bounds learned from {warmup} unconstrained updates), "
+          f"N = {main_ex.config.time.N}; one trial {t_trial:.3f} s")
+    print("| update | active set, warm [s] | steps | active set, cold [s] | steps | "
+          "PIQP [s] | max abs(du - du_PIQP) [N m] | warm / trial | PIQP / trial |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    trial = main_ex.runner.run(0, main_ex.loop.initial_u_ff())
+    rows = []
+    for i in range(updates):
+        du, t_warm = timed(law, trial)
+        du_cold, t_cold = timed(cold, trial)
+        du_piqp, t_piqp = timed(piqp, trial)
+        warm_steps = law.steps[-1] if law.qp_solves == i + 1 else "-"
+        cold_steps = cold.steps[-1] if cold.qp_solves == i + 1 else "-"
+        err = max(np.abs(du - du_piqp).max(), np.abs(du_cold - du_piqp).max())
+        rows.append((t_warm, t_cold, t_piqp))
+        print(f"| {i + 1} | {t_warm:.3f} | {warm_steps} | {t_cold:.3f} | {cold_steps} | "
+              f"{t_piqp:.3f} | {err:.1e} | {t_warm / t_trial:.1f} | {t_piqp / t_trial:.1f} |",
+              flush=True)
+        trial = main_ex.runner.run(i + 1, trial.u_ff + du)
+    med = np.median(np.array(rows), axis=0)
+    print(f"median: active set warm {med[0]:.3f} s ({med[0] / t_trial:.1f} trials), cold "
+          f"{med[1]:.3f} s ({med[1] / t_trial:.1f}), PIQP {med[2]:.3f} s "
+          f"({med[2] / t_trial:.1f}); J of the last trial {trial.J:.3e}")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--updates", type=int, default=5)
+    p.add_argument("--warmup", type=int, default=3)
+    p.add_argument("--case", default="effort,rate")
+    args = p.parse_args()
+    for name in args.case.split(","):
+        case(name, args.updates, args.warmup)
+
+
+if __name__ == "__main__":
+    main()
