@@ -26,6 +26,7 @@ from ilc_pin.learning import ConstantGain, LawUpdate, LearnerModel, Pseudoinvers
 from ilc_pin.learning.base import Update
 from ilc_pin.learning.laws import Law1, Law2
 from ilc_pin.learning.norm_optimal import NormOptimal, predicted_trial
+from ilc_pin.learning.prediction import model_runner
 from ilc_pin.learning.qfilter import QFilter
 from ilc_pin.store.linearization_cache import LinearizationCache, cache_key
 from ilc_pin.loop import LearningLoop, Phase, StopRule
@@ -245,7 +246,9 @@ def _constrained(u: NormOptimalCfg, path: str, learner: LearnerModel, Q: np.ndar
     bounds = build_bounds(u.constraints, where, robot, learner.nv)  # type: ignore[arg-type]
     if reference is not None and isinstance(learner.output, (JointOutput, AngleOutput)):
         check_reference(bounds, where, learner, reference, robot.joint_names)
-    return ConstrainedNormOptimal(learner, Q, R, S, bounds)
+    update = ConstrainedNormOptimal(learner, Q, R, S, bounds)
+    update.model_passes = u.constraints.model_passes  # type: ignore[union-attr]
+    return update
 
 
 def build_update(u: UpdateCfg | NormOptimalCfg | GradientCfg, path: str, learner: LearnerModel,
@@ -500,7 +503,12 @@ def build_experiment(cfg: Config, cache: LinearizationCache | None = None,
                           f"config needs ({cfg.time.N}, {nv})")
     freeze = _freezer(cfg, learner, runner, np.zeros((cfg.time.N, nv)) if u_ff0 is None
                       else u_ff0, cache)
-    loop = LearningLoop(runner, build_phases(cfg, learner, q0, freeze, robot, r),
+    phases = build_phases(cfg, learner, q0, freeze, robot, r)
+    for phase in phases:  # constrained updates check their step on the learner's model
+        for update in phase.updates:
+            if hasattr(update, "use_model"):
+                update.use_model(model_runner(learner, runner, cfg.stop.state_limit))
+    loop = LearningLoop(runner, phases,
                         StopRule(s.tolerance, s.max_iterations, s.patience, s.min_improvement,
                                  s.J_factor),
                         u_ff0,

@@ -269,3 +269,51 @@ def test_a_position_margin_that_leaves_no_range_is_an_error() -> None:
 def test_constraints_with_the_lifted_solver_are_an_error() -> None:
     with pytest.raises(ConfigError, match=r"updates\[0\]\.solver'.*use solver: riccati"):
         build_experiment(config(ex1b({"effort": 50.0}, solver="lifted"), NOILC))
+
+
+def test_with_an_external_robot_every_command_passes_the_gate_unclipped_within_bounds(
+        tmp_path) -> None:
+    # a planar arm with 20 % more inertia in link 1 than the learner's model plays each
+    # command (plant.type: external); the effort bound of joint 2, 90 N m, is below the
+    # 99 N m the unconstrained law learns and above trial 0's 29 N m; the gate's effort
+    # limit is the same bound
+    import json
+
+    import yaml
+
+    from ilc_pin.cli import main
+
+    def arm(plant: dict) -> dict:
+        return {"robot": {"source": "planar_2link", "gravity": [0.0, 0.0, 0.0]},
+                "plant": plant, "time": {"dt": 0.01, "T": 1.0},
+                "reference": {"type": "circle", "amplitude": 0.4, "omega": 2 * np.pi,
+                              "start": [1.0, -1.0], "at_rest": True},
+                "initial_state": {"velocity": "at_rest"},
+                "feedback": {"type": "pd", "Kp": 100.0, "Kv": 20.0},
+                "learning": {"updates": [{"law": "norm_optimal", "Q": [1.0, 1.0, 0.01, 0.01],
+                                          "R": 1.0e-6}]},
+                "stop": {"tolerance": 1.0e-9, "max_iterations": 4}}
+
+    true = arm({"type": "torque", "robot": {"source": "planar_2link",
+                                            "gravity": [0.0, 0.0, 0.0],
+                                            "inertia": [{"link": "link1", "scale": 1.2}]}})
+    (tmp_path / "true.yaml").write_text(yaml.safe_dump(true))
+    cfg = arm({"type": "external", "external": {"object": "external_robots:SimRobot",
+                                                 "options": {"config": str(tmp_path / "true.yaml")}}})
+    cfg["learning"]["updates"][0] |= {"constraints": {"effort": [1000.0, 90.0]},
+                                      "linearize": "last_trial"}
+    cfg["safety"] = {"effort_max": [1000.0, 90.0]}
+    (tmp_path / "learner.yaml").write_text(yaml.safe_dump(cfg))
+    out = tmp_path / "run"
+    assert main(["run", str(tmp_path / "learner.yaml"), "--out", str(out)]) == 0
+    state = json.loads((out / "session.json").read_text())
+    assert len(state["commands"]) == 5
+    for command in state["commands"]:  # the gate checked each: nothing broken or clipped
+        assert command["safety"]["ok"] and command["safety"]["violations"] == []
+        assert command["safety"]["clipped"] == []
+    trials = load_run(out).trials
+    assert np.abs(trials[0].u[:, 1]).max() < 90.0  # trial 0: feedback only
+    for trial in trials[1:]:  # what the arm applied, measured, within the bound
+        assert np.abs(trial.u[:, 1]).max() <= 90.0
+    J = [t.J for t in trials]
+    assert J[-1] < 1e-3 * J[0]

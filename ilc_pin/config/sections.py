@@ -516,13 +516,17 @@ class ConstraintsCfg(Strict):
     (no bound); rate: |rate of the applied input| [N m/s] (number or per joint; a Franka's
     FCI rejects above 1000); position_margin [rad]: bound the joint positions to the URDF
     limits shrunk by it (null: no bound); velocity_factor: bound |joint velocity| to the
-    URDF velocity limits times it (null: no bound)."""
+    URDF velocity limits times it (null: no bound); model_passes: after the QP, run the
+    learner's (nonlinear) model with the new input, the prediction the safety gate checks,
+    and where its applied input leaves the effort or rate bound tighten those rows by the
+    excess and solve again, at most this many times (0: trust the linear model)."""
 
     effort: Union[Literal["urdf"], NonNegativePerJoint, None] = "urdf"
     effort_factor: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
     rate: NonNegativePerJoint | None = None
     position_margin: NonNegativeFloat | None = None
     velocity_factor: Annotated[float, Field(gt=0.0, le=1.0)] | None = None
+    model_passes: Annotated[int, Field(ge=0, le=10)] = 3
 
 
 class NormOptimalCfg(Strict):

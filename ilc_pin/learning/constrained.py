@@ -24,6 +24,7 @@ from ilc_pin.learning.active_set import ActiveSet
 from ilc_pin.learning.base import LearnerModel
 from ilc_pin.learning.linearization import Linearization
 from ilc_pin.learning.norm_optimal import NormOptimal, riccati_apply
+from ilc_pin.sim.rollout import TrialRunner
 from ilc_pin.trial import Trial
 
 log = logging.getLogger(__name__)
@@ -102,8 +103,17 @@ class ConstrainedNormOptimal(NormOptimal):
         #: per QP solved: the active-set method's Riccati steps (0: solved by PIQP)
         self.steps: list[int] = []
         self._as: tuple[cq.Structure, ActiveSet] | None = None
+        #: the learner's model's trial runner (`use_model`), None: no model check
+        self.model: TrialRunner | None = None
+        #: model checks after the QP (`ConstraintsCfg.model_passes`)
+        self.model_passes = 3
         super().__init__(learner, Q, R, S, "riccati", along)
         self.P_in = np.eye(learner.nv) if learner.input_gain is None else learner.input_gain
+
+    def use_model(self, model: TrialRunner) -> None:
+        """Check each step on `model`, the learner's model's trial runner
+        (prediction.model_runner): see `model_passes`."""
+        self.model = model
 
     def delta(self, trial: Trial) -> np.ndarray:
         if self.unusable is not None:
@@ -113,9 +123,47 @@ class ConstrainedNormOptimal(NormOptimal):
         st = self._structure(lin, trial)
         vec = self._vectors(st, lin, trial)
         z0 = cq.stack(du, cq.rollout(lin, du))
-        if self.within(st, vec, z0):
-            return du
-        return self.solve_qp(lin, trial, st, vec, z0)
+        if not self.within(st, vec, z0):
+            du = self.solve_qp(lin, trial, st, vec, z0)
+        vec0 = vec
+        for _ in range(self.model_passes if self.model is not None else 0):
+            d = self.model_error(st, lin, trial, du)
+            if d is None:
+                break
+            vec = cq.Vectors(vec0.c, vec0.l - d, vec0.h - d, vec0.x_lb, vec0.x_ub)
+            du = self.solve_qp(lin, trial, st, vec, z0)
+        else:
+            if self.model_passes and self.model_error(st, lin, trial, du) is not None:
+                log.warning("constrained update: after %d passes the learner's model still "
+                            "predicts the next trial's input beyond its bounds",
+                            self.model_passes)
+        return du
+
+    def model_error(self, st: cq.Structure, lin: Linearization, trial: Trial,
+                    du: np.ndarray) -> np.ndarray | None:
+        """Where the learner's model's trial with u_ff + du leaves an effort or rate bound:
+        its rows (G z's) less the linear model's, shape (rows,), by which the rows' bounds
+        are moved for the next pass (so that the linear prediction plus this error is
+        within them); None if the model's trial is within every such bound (or diverges:
+        nothing to compare), or there is no model (`use_model`)."""
+        if self.model is None or not st.G.shape[0]:
+            return None
+        pred = self.model.run(0, trial.u_ff + du)
+        if pred.diverged:
+            return None
+        b, c = self.qp_bounds, self.command(trial)
+        out, over = [], False
+        if b.effort is not None:
+            out.append(pred.u - c)
+            over |= bool(np.any(np.abs(pred.u) > self.bounds.effort))
+        if b.rate is not None:
+            out.append(np.diff(pred.u - c, axis=0))
+            over |= bool(np.any(np.abs(np.diff(pred.u, axis=0)) / self.learner.dt
+                                > self.bounds.rate))
+        if not over:
+            return None
+        g_model = np.concatenate([x.ravel() for x in out])
+        return g_model - st.G @ cq.stack(du, cq.rollout(lin, du))
 
     def unconstrained(self, trial: Trial, lin: Linearization | None = None) -> np.ndarray:
         """The unconstrained norm-optimal du (`NormOptimal` without its projection onto
