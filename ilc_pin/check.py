@@ -197,12 +197,13 @@ def check(exp: Experiment, max_lifted: int = MAX_LIFTED) -> list[PhaseCheck]:
                 describe(u) for u in ups if not isinstance(u, (LawUpdate, NormOptimal)))
                 + " is not a linear update of the error")
             du = None
-        elif trial.u.size > max_lifted:  # O(N) per iteration, no lifted matrix
+        elif trial.u.size > max_lifted or any(map(constrained, ups)):  # O(N), no lifted T
             if du is not None:
                 J, du_end = iterate(ups, trial, lin, du, n, exp.loop.q_filter, tol)
                 J_run0 = J[0] if J_run0 is None else J_run0
                 converges, verdict = _verdict_iterated(J, tol, stop.J_factor * max(
-                    J_run0, stop.tolerance), trial.u.size, max_lifted)
+                    J_run0, stop.tolerance), trial.u.size, max_lifted,
+                    any(map(constrained, ups)))
                 if clipped and converges and tol is not None:
                     converges, verdict = False, _not_realizable(tol, clipped)
                 if converges:
@@ -262,6 +263,34 @@ def linear_delta(update: Update, trial: Trial, lin: Linearization,
     return np.einsum("kij,kj->ki", L, update.law.signal(e))
 
 
+def constrained(update: Update) -> bool:
+    """Whether `update` is constrained norm-optimal ILC (a QP within bounds, not linear)."""
+    return isinstance(update, NormOptimal) and hasattr(update, "bounds")
+
+
+def constrained_delta(update: Update, trial: Trial, lin: Linearization, du: np.ndarray,
+                      e: np.ndarray) -> np.ndarray:
+    """A constrained update's change of u_ff on the linear model's trial with input error
+    du, (N, nv): the reference trial moved by the linearization's states, its feedback's
+    reaction and error e (N+1, 2m); the bounds hold for the absolute input u* + du. The
+    step is not checked on the nonlinear model here (the prediction is the linear one)."""
+    N, nx, nv = lin.B.shape
+    dx = np.zeros((N + 1, nx))
+    for k in range(N):
+        dx[k + 1] = lin.A[k] @ dx[k] + lin.B[k] @ du[k]
+    u_fb = np.einsum("kij,kj->ki", update.feedback_jacobian(lin, trial), dx[:-1])  # type: ignore[attr-defined]
+    u_ff = trial.u_ff + du
+    q = trial.q + dx[:, :nv] if trial.q.shape[1] == nv else trial.q  # (position bounds
+    moved = Trial(trial.index, trial.t, q, trial.v + dx[:, nv:], u_ff,  # need nq == nv)
+                  u_fb, u_ff + u_fb, trial.y, trial.r, e, trial.J)
+    model = update.model  # type: ignore[attr-defined]
+    update.model = None  # type: ignore[attr-defined]
+    try:
+        return update.delta(moved)
+    finally:
+        update.model = model  # type: ignore[attr-defined]
+
+
 def iterate(updates: list[Update], trial: Trial, lin: Linearization, du0: np.ndarray,
             n: int, q_filter: Callable[[np.ndarray], np.ndarray] | None = None,
             tol: float | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -278,16 +307,20 @@ def iterate(updates: list[Update], trial: Trial, lin: Linearization, du0: np.nda
         J.append(tracking_cost(trial.t, e) if np.isfinite(e).all() else np.inf)
         if i == n or not np.isfinite(J[-1]) or (tol is not None and J[-1] < tol):
             break
-        du = du + sum(linear_delta(u, trial, lin, e) for u in updates)
+        du = du + sum(constrained_delta(u, trial, lin, du, e) if constrained(u)
+                      else linear_delta(u, trial, lin, e) for u in updates)
         if q_filter is not None:
             du = q_filter(du)
     return np.array(J), du.ravel()
 
 
 def _verdict_iterated(J: np.ndarray, tol: float | None, J_max: float, size: int,
-                      max_lifted: int) -> tuple[bool, str]:
-    """The verdict from an iterated prediction (no spectral radius: no lifted matrix)."""
-    how = f"linear model iterated in O(N) (N nv = {size} > {max_lifted}: no lifted matrix)"
+                      max_lifted: int, bounded: bool = False) -> tuple[bool, str]:
+    """The verdict from an iterated prediction (no spectral radius: no lifted matrix);
+    bounded: a constrained update took part (its QP each iteration)."""
+    how = ("linear model iterated in O(N) with the constrained update's QP each iteration"
+           if bounded else
+           f"linear model iterated in O(N) (N nv = {size} > {max_lifted}: no lifted matrix)")
     blown = np.flatnonzero(~(J <= J_max))
     if blown.size:
         return False, (f"fails: the predicted J exceeds J_factor J_0 at iteration "

@@ -161,3 +161,21 @@ def test_a_phase_with_fixed_updates_hands_its_predicted_error_to_the_next_phase(
     assert len(first.J_pred) == 5 and first.converges and "runs its 4 iterations" in first.verdict
     assert second.J_pred[0] == pytest.approx(first.J_pred[-1], rel=1e-12)
     assert len(second.J_pred) == 50 - 4 + 1  # max_iterations counts the updates of both
+
+
+def test_with_constraints_the_prediction_is_the_constrained_updates(tmp_path) -> None:
+    # ex1b's reference needs up to 95 N m; bounded at 60 N m the constrained law cannot
+    # reach J < tolerance, which the check now predicts and the run confirms, while the
+    # same law without the bound converges in both
+    data = config_data(NOILC / "ex1b_noilc.yaml")
+    data["stop"] = {"tolerance": 1e-6, "max_iterations": 5}
+    [free] = check(build_experiment(config(data, NOILC)))
+    data["learning"]["updates"][0]["constraints"] = {"effort": 60.0}
+    cfg = config(data, NOILC)
+    [bounded] = check(build_experiment(cfg))
+    assert free.converges and not bounded.converges
+    assert "constrained update's QP" in bounded.verdict and "too slow" in bounded.verdict
+    summary = build_experiment(cfg).loop.run(tmp_path, cfg.resolved())
+    assert not summary["converged"]
+    # the predicted J stays above what the bound allows, as the run's does
+    assert bounded.J_pred[-1] > 1e-6 and min(summary["J"]) > 1e-6

@@ -308,3 +308,35 @@ def test_missed_and_extra_cycles_are_counted_from_the_robot_time_index() -> None
     assert longest_gap(np.array([0, 1, 5, 6, 7, 8, 9, 10]), 10) == 3
     assert longest_gap(np.array([0, 1, 2, 3, 4, 5, 6, 7, 8]), 10) == 2  # the end
     assert longest_gap(np.array([3, 4, 5, 6, 7, 8, 9, 10]), 10) == 3  # the start
+
+
+@pytest.mark.slow
+def test_constrained_ilc_on_the_simulated_fr3_keeps_its_commands_within_the_hard_limits(
+        ns: Namespace, sim: Simulator, tmp_path: Path) -> None:
+    """Effort bounds 1.5 N m below the hard limits asserted here (the room for the
+    learner's Panda model's error on the FR3: trial 1 measured up to 1.1 N m beyond the
+    bound), on joints 2 and 4, whose learned unconstrained torques (26.8, 18.1 N m on
+    this trial) reach past them; the rate bound is the FCI's 1000 N m/s."""
+    from ilc_pin.store.results import load_run
+
+    bound = [87.0, 25.0, 87.0, 17.0, 12.0, 12.0, 12.0]
+    hard = np.array(bound) + 1.5
+    data = yaml.safe_load(TORQUE.read_text())
+    data["learning"]["updates"][0]["constraints"] = {"effort": bound, "rate": 1000.0}
+    path = tmp_path / "constrained.yaml"
+    path.write_text(yaml.safe_dump(data))
+    out = tmp_path / "run"
+    r = run(ns, "run", str(path), "--out", str(out), *SHORT, "--set", "stop.max_iterations=2")
+    assert r.returncode == 0, r.stderr
+    state = json.loads((out / "session.json").read_text())
+    assert len(state["commands"]) == 3
+    for command in state["commands"]:  # the gate checked each: nothing broken or clipped
+        assert command["safety"]["ok"] and command["safety"]["violations"] == []
+        assert command["safety"]["clipped"] == []
+    trials = load_run(out).trials
+    assert np.abs(trials[0].u[:, 3]).max() > hard[3]  # trial 0, feedback only, does not
+    for trial in trials[1:]:
+        assert np.all(np.abs(trial.u).max(axis=0) <= hard)
+        assert np.abs(np.diff(trial.u, axis=0)).max() / 1e-3 <= 1000.0
+    J = summary(out)["J"]
+    assert J[2] < J[0] / 50, J
