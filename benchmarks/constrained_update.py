@@ -34,10 +34,13 @@ from constrained_study import experiment, learn, peaks
 from ilc_pin.trial import Trial
 
 
-def timed(update, trial: Trial) -> tuple[np.ndarray, float]:  # type: ignore[no-untyped-def]
+def timed(update, trial: Trial) -> tuple[np.ndarray, float, str]:  # type: ignore[no-untyped-def]
+    """du, its time [s], and the active-set steps it took ("-": no QP; 0: PIQP solved it)."""
+    before = len(update.steps)
     start = time.perf_counter()
     du = update.delta(trial)
-    return du, time.perf_counter() - start
+    took = time.perf_counter() - start
+    return du, took, "+".join(str(s) for s in update.steps[before:]) or "-"
 
 
 def trial_time(ex) -> float:  # type: ignore[no-untyped-def]
@@ -72,11 +75,9 @@ def case(name: str, updates: int, warmup: int) -> None:
     trial = main_ex.runner.run(0, main_ex.loop.initial_u_ff())
     rows = []
     for i in range(updates):
-        du, t_warm = timed(law, trial)
-        du_cold, t_cold = timed(cold, trial)
-        du_piqp, t_piqp = timed(piqp, trial)
-        warm_steps = law.steps[-1] if law.qp_solves == i + 1 else "-"
-        cold_steps = cold.steps[-1] if cold.qp_solves == i + 1 else "-"
+        du, t_warm, warm_steps = timed(law, trial)
+        du_cold, t_cold, cold_steps = timed(cold, trial)
+        du_piqp, t_piqp, _ = timed(piqp, trial)
         err = max(np.abs(du - du_piqp).max(), np.abs(du_cold - du_piqp).max())
         rows.append((t_warm, t_cold, t_piqp))
         print(f"| {i + 1} | {t_warm:.3f} | {warm_steps} | {t_cold:.3f} | {cold_steps} | "

@@ -276,7 +276,8 @@ def test_with_an_external_robot_every_command_passes_the_gate_unclipped_within_b
     # a planar arm with 20 % more inertia in link 1 than the learner's model plays each
     # command (plant.type: external); the effort bound of joint 2, 90 N m, is below the
     # 99 N m the unconstrained law learns and above trial 0's 29 N m; the gate's effort
-    # limit is the same bound
+    # limit is the same bound. Each step is checked on the learner's model (model_passes),
+    # which the gate predicts with: on the linear model alone the gate refuses command 1
     import json
 
     import yaml
@@ -300,7 +301,8 @@ def test_with_an_external_robot_every_command_passes_the_gate_unclipped_within_b
     (tmp_path / "true.yaml").write_text(yaml.safe_dump(true))
     cfg = arm({"type": "external", "external": {"object": "external_robots:SimRobot",
                                                  "options": {"config": str(tmp_path / "true.yaml")}}})
-    cfg["learning"]["updates"][0] |= {"constraints": {"effort": [1000.0, 90.0]},
+    cfg["learning"]["updates"][0] |= {"constraints": {"effort": [1000.0, 90.0],
+                                                      "model_passes": 3},
                                       "linearize": "last_trial"}
     cfg["safety"] = {"effort_max": [1000.0, 90.0]}
     (tmp_path / "learner.yaml").write_text(yaml.safe_dump(cfg))

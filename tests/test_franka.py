@@ -322,7 +322,8 @@ def test_constrained_ilc_on_the_simulated_fr3_keeps_its_commands_within_the_hard
     bound = [87.0, 25.0, 87.0, 17.0, 12.0, 12.0, 12.0]
     hard = np.array(bound) + 1.5
     data = yaml.safe_load(TORQUE.read_text())
-    data["learning"]["updates"][0]["constraints"] = {"effort": bound, "rate": 1000.0}
+    data["learning"]["updates"][0]["constraints"] = {"effort": bound, "rate": 1000.0,
+                                                         "model_passes": 3}
     path = tmp_path / "constrained.yaml"
     path.write_text(yaml.safe_dump(data))
     out = tmp_path / "run"

@@ -519,14 +519,15 @@ class ConstraintsCfg(Strict):
     URDF velocity limits times it (null: no bound); model_passes: after the QP, run the
     learner's (nonlinear) model with the new input, the prediction the safety gate checks,
     and where its applied input leaves the effort or rate bound tighten those rows by the
-    excess and solve again, at most this many times (0: trust the linear model)."""
+    excess and solve again, at most this many times (0, default: trust the linear model;
+    each pass costs a model trial and a QP)."""
 
     effort: Union[Literal["urdf"], NonNegativePerJoint, None] = "urdf"
     effort_factor: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
     rate: NonNegativePerJoint | None = None
     position_margin: NonNegativeFloat | None = None
     velocity_factor: Annotated[float, Field(gt=0.0, le=1.0)] | None = None
-    model_passes: Annotated[int, Field(ge=0, le=10)] = 3
+    model_passes: Annotated[int, Field(ge=0, le=10)] = 0
 
 
 class NormOptimalCfg(Strict):

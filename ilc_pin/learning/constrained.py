@@ -5,11 +5,18 @@ trial), plus bounds on the applied input, its rate and the predicted joint posit
 velocities (`constrained_qp.py`). Each update first takes the unconstrained minimiser (the
 Riccati sweep): if the linear model predicts it within every bound it is also the
 constrained minimiser (the QP is convex) and is returned as it is. Otherwise the sparse
-QP is solved by PIQP (a proximal interior-point method) with its multistage KKT solver,
-which factorises the stage-ordered problem block by block in O(N (nx + nv)^3). With a
-frozen linearization the solver is set up once and each update only changes the vectors
-(the symbolic factorisation and the scaling are reused; an interior-point method starts
+QP is solved by the primal-dual active-set method of `active_set.py` (one Riccati
+recursion per step, warm-started from the last update's active set); where that method
+does not apply or does not converge, by PIQP (a proximal interior-point method) with its
+multistage KKT solver, which factorises the stage-ordered problem block by block in
+O(N (nx + nv)^3), for this and every later update. With a frozen linearization PIQP is
+set up once and each update only changes the vectors (an interior-point method starts
 each solve from its own centred point, so the last solution is not reused as a start).
+
+With `model_passes` > 0 and the learner's model (`use_model`), the new input is then run
+on that (nonlinear) model, whose trial is what the safety gate checks; where its applied
+input leaves an effort or rate bound, the bounds of the rows are moved by the model's
+error (its rows less the linear prediction's) and the QP solved again.
 """
 
 from __future__ import annotations
@@ -106,7 +113,7 @@ class ConstrainedNormOptimal(NormOptimal):
         #: the learner's model's trial runner (`use_model`), None: no model check
         self.model: TrialRunner | None = None
         #: model checks after the QP (`ConstraintsCfg.model_passes`)
-        self.model_passes = 3
+        self.model_passes = 0
         super().__init__(learner, Q, R, S, "riccati", along)
         self.P_in = np.eye(learner.nv) if learner.input_gain is None else learner.input_gain
 
