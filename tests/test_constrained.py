@@ -319,3 +319,18 @@ def test_with_an_external_robot_every_command_passes_the_gate_unclipped_within_b
         assert np.abs(trial.u[:, 1]).max() <= 90.0
     J = [t.J for t in trials]
     assert J[-1] < 1e-3 * J[0]
+
+
+def test_a_feedforward_rate_bound_holds_for_the_commanded_feedforward_itself() -> None:
+    learner, trial = case()
+    rate = tight_bounds(learner, trial).rate
+    update = ConstrainedNormOptimal(learner, Q, R, None,
+                                    cq.Bounds(rate=rate, feedforward_rate=True))
+    du = update.delta(trial)
+    assert update.steps == [0]  # PIQP: the active-set method bounds the applied input only
+    ff_rate = np.abs(np.diff(trial.u_ff + du, axis=0)) / DT
+    assert np.all(ff_rate <= rate * (1 + 1e-9))
+    assert np.all(np.abs(predicted(update, trial, du)["rate"]) <= rate + 1e-6)
+    # without it the applied input meets the bound and the feedforward need not
+    free = ConstrainedNormOptimal(learner, Q, R, None, cq.Bounds(rate=rate))
+    assert (np.abs(np.diff(trial.u_ff + free.delta(trial), axis=0)) / DT > rate * 1.01).any()

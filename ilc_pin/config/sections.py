@@ -518,9 +518,11 @@ class ConstraintsCfg(Strict):
     limits shrunk by it (null: no bound); velocity_factor: bound |joint velocity| to the
     URDF velocity limits times it (null: no bound); model_passes: after the QP, run the
     learner's (nonlinear) model with the new input, the prediction the safety gate checks,
-    and where its applied input leaves the effort or rate bound tighten those rows by the
-    excess and solve again, at most this many times (0, default: trust the linear model;
-    each pass costs a model trial and a QP)."""
+    and where its applied input leaves the effort or rate bound move the rows' bounds by
+    the model's error and solve again, at most this many times (0, default: trust the
+    linear model; each pass costs a model trial and a QP); feedforward_rate: with `rate`, bound the rate
+    of the commanded feedforward by it too (the applied input's rate counts on the model's
+    prediction of the feedback's reaction, which friction the model lacks can break)."""
 
     effort: Union[Literal["urdf"], NonNegativePerJoint, None] = "urdf"
     effort_factor: Annotated[float, Field(gt=0.0, le=1.0)] = 1.0
@@ -528,6 +530,7 @@ class ConstraintsCfg(Strict):
     position_margin: NonNegativeFloat | None = None
     velocity_factor: Annotated[float, Field(gt=0.0, le=1.0)] | None = None
     model_passes: Annotated[int, Field(ge=0, le=10)] = 0
+    feedforward_rate: bool = False
 
 
 class NormOptimalCfg(Strict):

@@ -53,7 +53,8 @@ def backed_off(b: cq.Bounds) -> cq.Bounds:
     if q_min is not None and q_max is not None:
         pad = BACKOFF * np.maximum(np.abs(q_min), np.abs(q_max))
         q_min, q_max = q_min + pad, q_max - pad
-    return cq.Bounds(shrink(b.effort), shrink(b.rate), q_min, q_max, shrink(b.v_max))
+    return cq.Bounds(shrink(b.effort), shrink(b.rate), q_min, q_max, shrink(b.v_max),
+                     b.feedforward_rate)
 
 
 class PiqpSolver:
@@ -169,6 +170,8 @@ class ConstrainedNormOptimal(NormOptimal):
                                 > self.bounds.rate))
         if not over:
             return None
+        if st.ff_rate_rows:  # the feedforward is what is commanded: no model error
+            out.append(np.zeros((st.N - 1, st.nv)))
         g_model = np.concatenate([x.ravel() for x in out])
         return g_model - st.G @ cq.stack(du, cq.rollout(lin, du))
 
@@ -190,7 +193,7 @@ class ConstrainedNormOptimal(NormOptimal):
         vec = self._vectors(st, lin, trial) if vec is None else vec
         assert self._qp is not None
         self.qp_solves += 1
-        if self.active_set and np.linalg.cond(self.P_in) < 1e12:
+        if self.active_set and not st.ff_rate_rows and np.linalg.cond(self.P_in) < 1e12:
             z0 = self._z0(lin, trial) if z0 is None else z0
             found = self._active_set(lin, trial).solve(vec, z0)
             if found is not None:
@@ -245,7 +248,7 @@ class ConstrainedNormOptimal(NormOptimal):
     def _vectors(self, st: cq.Structure, lin: Linearization, trial: Trial) -> cq.Vectors:
         return cq.vectors(st, self.Q, self.S, lin.C, trial.e[1:], trial.u_ff,
                           self.command(trial), trial.q, trial.v, self.qp_bounds,
-                          self.learner.dt)
+                          self.learner.dt, trial.u_ff @ self.P_in.T)
 
     def command(self, trial: Trial) -> np.ndarray:
         """c_k = P u_ff_k + u_fb_k, the trial's input before saturation, shape (N, nv)."""

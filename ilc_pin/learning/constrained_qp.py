@@ -33,13 +33,16 @@ class Bounds:
     """Bounds on the next trial, each (nv,) or None (not bounded).
 
     effort: |applied input| [N m]; rate: |its rate| [N m/s]; q_min, q_max: joint
-    positions [rad] (-inf/inf where a joint has none); v_max: |joint velocity| [rad/s]."""
+    positions [rad] (-inf/inf where a joint has none); v_max: |joint velocity| [rad/s];
+    feedforward_rate: with `rate`, bound the commanded feedforward's rate by it as well
+    (rows that do not count on the model's prediction of the feedback's reaction)."""
 
     effort: np.ndarray | None = None
     rate: np.ndarray | None = None
     q_min: np.ndarray | None = None
     q_max: np.ndarray | None = None
     v_max: np.ndarray | None = None
+    feedforward_rate: bool = False  # also bound the rate of P (u_ff + du) itself
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,7 @@ class Structure:
     nx: int
     effort_rows: int
     rate_rows: int
+    ff_rate_rows: int = 0
 
     @property
     def ns(self) -> int:
@@ -120,17 +124,25 @@ def structure(lin: Linearization, Q: np.ndarray, R: np.ndarray, S: np.ndarray,
         rows.append(Um)
     if bounds.rate is not None:
         rows.append((Um[nv:] - Um[:-nv]).tocsc())
+    ff = bounds.rate is not None and bounds.feedforward_rate
+    if ff:
+        F = _Coo()
+        F.add(k * nv, du, np.broadcast_to(P_in, (N, nv, nv)))
+        Fm = F.matrix((N * nv, n))
+        rows.append((Fm[nv:] - Fm[:-nv]).tocsc())
     G = sp.vstack(rows, format="csc") if rows else sp.csc_matrix((0, n))
     return Structure(P.matrix((n, n)), eq.matrix((N * nx, n)), G, N, nv, nx,
                      N * nv if bounds.effort is not None else 0,
-                     (N - 1) * nv if bounds.rate is not None else 0)
+                     (N - 1) * nv if bounds.rate is not None else 0,
+                     (N - 1) * nv if ff else 0)
 
 
 def vectors(st: Structure, Q: np.ndarray, S: np.ndarray, C: np.ndarray, e: np.ndarray,
             u_ff: np.ndarray, command: np.ndarray, q: np.ndarray, v: np.ndarray,
-            bounds: Bounds, dt: float) -> Vectors:
+            bounds: Bounds, dt: float, feedforward: np.ndarray | None = None) -> Vectors:
     """e: e_1..e_N, (N, 2m); u_ff: (N, nv); command: c_k, (N, nv); q, v: the trial's
-    joint positions and velocities x_0..x_N, (N+1, nv) each."""
+    joint positions and velocities x_0..x_N, (N+1, nv) each; feedforward: P u_ff_k,
+    (N, nv) (needed with `feedforward_rate`)."""
     N, nv = st.N, st.nv
     c = np.empty((N, st.ns))
     c[:, :nv] = u_ff @ S.T
@@ -141,6 +153,11 @@ def vectors(st: Structure, Q: np.ndarray, S: np.ndarray, C: np.ndarray, e: np.nd
         hi.append((bounds.effort - command).ravel())
     if bounds.rate is not None:
         step, d = bounds.rate * dt, np.diff(command, axis=0)
+        lo.append((-step - d).ravel())
+        hi.append((step - d).ravel())
+    if st.ff_rate_rows:
+        step = bounds.rate * dt  # type: ignore[operator]
+        d = np.diff(feedforward, axis=0)
         lo.append((-step - d).ravel())
         hi.append((step - d).ravel())
     x_lb, x_ub = np.full((N, st.ns), -np.inf), np.full((N, st.ns), np.inf)

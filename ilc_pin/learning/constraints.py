@@ -56,7 +56,7 @@ def build_bounds(c: ConstraintsCfg, path: str, robot: Robot, nv: int) -> Bounds:
                               f"{lim.q_min[j]:g} .. {lim.q_max[j]:g} rad); use a smaller margin")
     if c.velocity_factor is not None:
         v_max = c.velocity_factor * lim.v_max
-    return Bounds(effort, rate, q_min, q_max, v_max)
+    return Bounds(effort, rate, q_min, q_max, v_max, c.feedforward_rate)
 
 
 def check_reference(b: Bounds, path: str, learner: LearnerModel, r: np.ndarray,
