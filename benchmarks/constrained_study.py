@@ -21,7 +21,13 @@ Reported per learner: J per trial, the largest excess of the applied input u (or
 over the bound in the learned trials 1.. (goal: none), the best J, and the time of each
 update beside one trial's.
 
+For the constrained learner also: where each trial's largest excess sits (joint, sample,
+joint velocity) and the rates of the feedforward and of the feedback there.
+--feedforward-rate bounds the commanded feedforward's rate too (`feedforward_rate`);
+--linearize last_trial linearizes along each trial.
+
     python benchmarks/constrained_study.py [--updates 10] [--case effort,rate]
+        [--feedforward-rate] [--linearize prediction|last_trial]
 """
 
 from __future__ import annotations
@@ -53,10 +59,12 @@ class InputGate(SafetyGate):
 
 
 def experiment(case: str, constraints: dict[str, Any] | None,
-               safety: dict[str, Any] | None = None):  # type: ignore[no-untyped-def]
+               safety: dict[str, Any] | None = None,
+               linearize: str = "prediction"):  # type: ignore[no-untyped-def]
     data = yaml.safe_load(CONFIGS[case].read_text())
     if constraints is not None:
         data["learning"]["updates"][0]["constraints"] = constraints
+        data["learning"]["updates"][0]["linearize"] = linearize
     if safety is not None:
         data["safety"] = safety
     return build_experiment(parse_config(data, CONFIGS[case].parent))
@@ -101,7 +109,21 @@ def excess(trials: list[Trial], kind: str, bound: np.ndarray, dt: float) -> floa
     return max([0.0] + excesses(trials[1:], kind, bound, dt))
 
 
-def study(case: str, updates: int) -> None:
+def where(trial: Trial, kind: str, bound: np.ndarray, dt: float) -> str:
+    """The largest excess of a trial taken apart: joint, sample, velocity, and (rate case)
+    the rates of its feedforward and feedback there."""
+    x = np.abs(trial.u) if kind == "effort" else np.abs(np.diff(trial.u, axis=0)) / dt
+    k, j = np.unravel_index(np.argmax(x - bound), x.shape)
+    out = (f"{x[k, j] - bound[j]:.3g} at joint {j + 1}, sample {k}, v {trial.v[k, j]:.3g} "
+           f"rad/s")
+    if kind == "rate":
+        ff, fb = (np.diff(s, axis=0)[k, j] / dt for s in (trial.u_ff, trial.u_fb))
+        out += f", rate of u_ff {ff:.3g}, of u_fb {fb:.3g}, bound {bound[j]:.3g}"
+    return out
+
+
+def study(case: str, updates: int, feedforward_rate: bool = False,
+          linearize: str = "prediction") -> None:
     free = experiment(case, None)
     dt = free.config.time.dt
     trials, *_ = learn(free, updates)
@@ -113,7 +135,8 @@ def study(case: str, updates: int) -> None:
         safety = {"effort_max": bound.tolist()}
     else:
         bound = 0.7 * rate_peak
-        constraints = {"effort": None, "rate": bound.tolist()}
+        constraints = {"effort": None, "rate": bound.tolist(),
+                       "feedforward_rate": feedforward_rate}
         safety = {"rate_limit": bound.tolist()}
     unit = "N m" if case == "effort" else "N m/s"
     print(f"\n## case {case}: {CONFIGS[case].relative_to(ROOT)}")
@@ -123,7 +146,7 @@ def study(case: str, updates: int) -> None:
     rows = {}
     for name in ("constrained", "clip"):
         if name == "constrained":
-            ex = experiment(case, constraints)
+            ex = experiment(case, constraints, linearize=linearize)
             trials, times, end = learn(ex, updates)
         else:
             ex = experiment(case, None, safety)
@@ -134,6 +157,9 @@ def study(case: str, updates: int) -> None:
         print("J per trial: " + ", ".join(f"{j:.3e}" for j in J))
         print(f"excess per trial [{unit}]: "
               + ", ".join(f"{x:.3g}" for x in excesses(trials, case, bound, dt)))
+        if name == "constrained":
+            for i, t in enumerate(trials[1:], 1):
+                print(f"  trial {i}: excess {where(t, case, bound, dt)}")
         print(f"largest excess over the bound in trials 1..: "
               f"{excess(trials, case, bound, dt):.4g} {unit}; best J {min(J):.3e}")
         upd = times[:-1]
@@ -146,9 +172,11 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--updates", type=int, default=10)
     p.add_argument("--case", default="effort,rate")
+    p.add_argument("--feedforward-rate", action="store_true")
+    p.add_argument("--linearize", default="prediction")
     args = p.parse_args()
     for case in args.case.split(","):
-        study(case, args.updates)
+        study(case, args.updates, args.feedforward_rate, args.linearize)
 
 
 if __name__ == "__main__":
