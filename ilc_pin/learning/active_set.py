@@ -11,21 +11,24 @@ bound, the state x_k = (dx_k, a_{k-1}) augmented by the last input,
     a_kj = a_{k-1,j} + bound dT - (c_kj - c_{k-1,j})   (rate row (k-1, j) in W)
     a_kj = w_kj                                  (free)
 
-which `lq.lq_solve` solves in O(N (nx + 2 nv)^3). The multipliers of the rows in W follow
-from the gradient of the cost in a (one adjoint sweep) by a sparse least-squares solve.
-Then (Hintermueller, Ito and Kunisch's primal-dual active-set step) W becomes the rows
-of W whose multiplier has the right sign plus the rows the solution violates (once a W
-recurs, a cycle, the violated rows are added first and the wrong-signed dropped only when
-none is violated; a second cycle ends the method); when W no longer changes, the solution meets every bound and every multiplier has its sign: it is
-the QP's minimiser (the KKT conditions hold; the QP is convex).
+which `lq.lq_solve` solves in O(N (nx + 2 nv)^3). A run of rate rows in W that holds one
+effort row fixes every input of the run (from that row along the run); a run that would
+link two effort rows loses its rate rows (`repaired`). The multipliers of the rows in W
+follow from the gradient of the cost in a (one adjoint sweep) by a sparse least-squares
+solve. Then (Hintermueller, Ito and Kunisch's primal-dual active-set step) W becomes the
+rows of W whose multiplier has the right sign plus the rows the solution violates (once
+a W recurs, a cycle, the violated rows are added first and the wrong-signed dropped only
+when none is violated; a second cycle ends the method); when W no longer changes, the
+solution meets every bound and every multiplier has its sign: it is the QP's minimiser
+(the KKT conditions hold; the QP is convex).
 
 Not handled here (`solve` returns None and the caller falls back to the interior-point
-solver): a joint whose effort row and the rate row into it are both in W (the input would
-be fixed twice), a violated position or velocity bound (a state constraint), an input gain
-P that is not invertible, and no convergence within `max_iter` steps or no progress
-(the number of rows that break the KKT conditions, violated outside W or of the wrong
-sign in it, not falling below its least for 4 steps): measured, the rate bounds of
-`benchmarks/constrained_update.py` are such a case.
+solver): a violated position or velocity bound (a state constraint), an input gain P that
+is not invertible, rows on the feedforward alone (`feedforward_rate`, never tried), and
+no convergence within `max_iter` steps or no progress (the number of rows that break the
+KKT conditions, violated outside W or of the wrong sign in it, not falling below its
+least for 4 steps): measured, the rate case of `benchmarks/constrained_update.py` (the
+step oscillates) and effort with rate bounds on the Panda (a cycle near the solution).
 """
 
 from __future__ import annotations
@@ -265,8 +268,10 @@ class ActiveSet:
         return mu
 
     def gradient(self, z: np.ndarray, vec: cq.Vectors) -> np.ndarray:
-        """d cost / d a_k for the inputs a independent (the dynamics in a), (N, nv):
-        P^-T (RS du_k + S u_k + (B_k P^-1)^T... ) by the adjoint sweep."""
+        """d cost / d a_k with the inputs a independent (the dynamics in a,
+        dx_{k+1} = (A_k - B_k P^-1 K_k) dx_k + B_k P^-1 a_k), shape (N, nv), by the adjoint
+        sweep: g_k = P^-T (y_k + B_k^T lam_{k+1}), y_k = RS du_k + S u_k, and
+        lam_k = CQC_k dx_k + q_k - K_k^T P^-T y_k + A_cl_k^T lam_{k+1}."""
         st = self.st
         du, dx = cq.split(st, z)
         cv = vec.c.reshape(st.N, st.ns)
