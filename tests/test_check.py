@@ -201,3 +201,21 @@ def test_the_reference_feedforward_makes_the_models_closed_loop_follow_the_refer
     assert np.abs(trial.u_fb).max() > 0.1  # [N m] the damping on the reference
     model = model_runner(exp.learner, exp.runner, exp.config.stop.state_limit)
     assert model.run(0, trial.u_ff).J < 1e-8
+
+
+def test_with_constraints_the_prediction_is_the_constrained_updates(tmp_path) -> None:
+    # ex1b's reference needs up to 95 N m; bounded at 60 N m the constrained law cannot
+    # reach J < tolerance, which the check now predicts and the run confirms, while the
+    # same law without the bound converges in both
+    data = config_data(NOILC / "ex1b_noilc.yaml")
+    data["stop"] = {"tolerance": 1e-6, "max_iterations": 5}
+    [free] = check(build_experiment(config(data, NOILC)))
+    data["learning"]["updates"][0]["constraints"] = {"effort": 60.0}
+    cfg = config(data, NOILC)
+    [bounded] = check(build_experiment(cfg))
+    assert free.converges and not bounded.converges
+    assert "constrained update's QP" in bounded.verdict and "too slow" in bounded.verdict
+    summary = build_experiment(cfg).loop.run(tmp_path, cfg.resolved())
+    assert not summary["converged"]
+    # the predicted J stays above what the bound allows, as the run's does
+    assert bounded.J_pred[-1] > 1e-6 and min(summary["J"]) > 1e-6

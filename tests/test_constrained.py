@@ -121,6 +121,37 @@ def test_the_update_is_the_minimiser_cvxpy_finds_for_the_same_qp() -> None:
     np.testing.assert_allclose(du, d.value, rtol=0, atol=1e-5 * np.abs(d.value).max())
 
 
+def test_the_active_set_method_finds_the_interior_point_solvers_minimiser() -> None:
+    learner, trial = case()
+    b = tight_bounds(learner, trial)
+    for bounds in (cq.Bounds(effort=b.effort), cq.Bounds(rate=b.rate)):
+        fast = ConstrainedNormOptimal(learner, Q, R, None, bounds)
+        du = fast.delta(trial)
+        piqp = ConstrainedNormOptimal(learner, Q, R, None, bounds)
+        piqp.active_set = False
+        ref = piqp.delta(trial)
+        assert fast.steps[0] > 0 and piqp.steps == [0]  # each by its own method
+        np.testing.assert_allclose(du, ref, rtol=0, atol=1e-7 * np.abs(ref).max())
+        # warm-started from its own active set, the same QP takes one step
+        assert np.array_equal(fast.delta(trial), du) or np.abs(fast.delta(trial) - du).max() < 1e-12
+        assert fast.steps[-1] == 1
+
+
+def test_with_no_row_active_the_active_set_step_is_the_unconstrained_update() -> None:
+    from ilc_pin.learning.active_set import ActiveSet
+
+    learner, trial = case()
+    update = ConstrainedNormOptimal(learner, Q, R, None, tight_bounds(learner, trial))
+    lin = Linearizer(learner)(trial)
+    st = update._structure(lin, trial)
+    vec = update._vectors(st, lin, trial)
+    solver = ActiveSet(st, lin, update.feedback_jacobian(lin, trial), update.P_in, Q, R,
+                       np.zeros((2, 2)))
+    z, _ = solver.equality_qp(np.zeros(len(vec.l), np.int8), vec)
+    np.testing.assert_allclose(cq.split(st, z)[0], unconstrained(learner, trial), rtol=0,
+                               atol=1e-8)
+
+
 def ex1b(constraints: dict, **learning) -> dict:
     data = config_data(NOILC / "ex1b_noilc.yaml")
     data["learning"]["updates"][0] |= {"constraints": constraints} | learning
@@ -165,7 +196,9 @@ def test_an_infeasible_qp_is_reported_with_the_solvers_status() -> None:
 def test_a_qp_the_solver_cannot_solve_ends_the_run_as_solver_failed(tmp_path) -> None:
     cfg = config(ex1b({"effort": [6.0, 6.0]}), NOILC)
     experiment = build_experiment(cfg)
-    experiment.loop.phases[0].updates[0].max_iter = 2  # too few for this QP
+    update = experiment.loop.phases[0].updates[0]
+    update.active_set = False  # the interior-point solver's failure path
+    update.max_iter = 2  # too few for this QP
     summary = experiment.loop.run(tmp_path, cfg.resolved())
     assert summary["stop_reason"] == "solver_failed"
     assert "PIQP status PIQP_MAX_ITER_REACHED after 2 iterations" in summary["stop_detail"]
@@ -236,3 +269,68 @@ def test_a_position_margin_that_leaves_no_range_is_an_error() -> None:
 def test_constraints_with_the_lifted_solver_are_an_error() -> None:
     with pytest.raises(ConfigError, match=r"updates\[0\]\.solver'.*use solver: riccati"):
         build_experiment(config(ex1b({"effort": 50.0}, solver="lifted"), NOILC))
+
+
+def test_with_an_external_robot_every_command_passes_the_gate_unclipped_within_bounds(
+        tmp_path) -> None:
+    # a planar arm with 20 % more inertia in link 1 than the learner's model plays each
+    # command (plant.type: external); the effort bound of joint 2, 90 N m, is below the
+    # 99 N m the unconstrained law learns and above trial 0's 29 N m; the gate's effort
+    # limit is the same bound. Each step is checked on the learner's model (model_passes),
+    # which the gate predicts with: on the linear model alone the gate refuses command 1
+    import json
+
+    import yaml
+
+    from ilc_pin.cli import main
+
+    def arm(plant: dict) -> dict:
+        return {"robot": {"source": "planar_2link", "gravity": [0.0, 0.0, 0.0]},
+                "plant": plant, "time": {"dt": 0.01, "T": 1.0},
+                "reference": {"type": "circle", "amplitude": 0.4, "omega": 2 * np.pi,
+                              "start": [1.0, -1.0], "at_rest": True},
+                "initial_state": {"velocity": "at_rest"},
+                "feedback": {"type": "pd", "Kp": 100.0, "Kv": 20.0},
+                "learning": {"updates": [{"law": "norm_optimal", "Q": [1.0, 1.0, 0.01, 0.01],
+                                          "R": 1.0e-6}]},
+                "stop": {"tolerance": 1.0e-9, "max_iterations": 4}}
+
+    true = arm({"type": "torque", "robot": {"source": "planar_2link",
+                                            "gravity": [0.0, 0.0, 0.0],
+                                            "inertia": [{"link": "link1", "scale": 1.2}]}})
+    (tmp_path / "true.yaml").write_text(yaml.safe_dump(true))
+    cfg = arm({"type": "external", "external": {"object": "external_robots:SimRobot",
+                                                 "options": {"config": str(tmp_path / "true.yaml")}}})
+    cfg["learning"]["updates"][0] |= {"constraints": {"effort": [1000.0, 90.0],
+                                                      "model_passes": 3},
+                                      "linearize": "last_trial"}
+    cfg["safety"] = {"effort_max": [1000.0, 90.0]}
+    (tmp_path / "learner.yaml").write_text(yaml.safe_dump(cfg))
+    out = tmp_path / "run"
+    assert main(["run", str(tmp_path / "learner.yaml"), "--out", str(out)]) == 0
+    state = json.loads((out / "session.json").read_text())
+    assert len(state["commands"]) == 5
+    for command in state["commands"]:  # the gate checked each: nothing broken or clipped
+        assert command["safety"]["ok"] and command["safety"]["violations"] == []
+        assert command["safety"]["clipped"] == []
+    trials = load_run(out).trials
+    assert np.abs(trials[0].u[:, 1]).max() < 90.0  # trial 0: feedback only
+    for trial in trials[1:]:  # what the arm applied, measured, within the bound
+        assert np.abs(trial.u[:, 1]).max() <= 90.0
+    J = [t.J for t in trials]
+    assert J[-1] < 1e-3 * J[0]
+
+
+def test_a_feedforward_rate_bound_holds_for_the_commanded_feedforward_itself() -> None:
+    learner, trial = case()
+    rate = tight_bounds(learner, trial).rate
+    update = ConstrainedNormOptimal(learner, Q, R, None,
+                                    cq.Bounds(rate=rate, feedforward_rate=True))
+    du = update.delta(trial)
+    assert update.steps == [0]  # PIQP: the active-set method bounds the applied input only
+    ff_rate = np.abs(np.diff(trial.u_ff + du, axis=0)) / DT
+    assert np.all(ff_rate <= rate * (1 + 1e-9))
+    assert np.all(np.abs(predicted(update, trial, du)["rate"]) <= rate + 1e-6)
+    # without it the applied input meets the bound and the feedforward need not
+    free = ConstrainedNormOptimal(learner, Q, R, None, cq.Bounds(rate=rate))
+    assert (np.abs(np.diff(trial.u_ff + free.delta(trial), axis=0)) / DT > rate * 1.01).any()

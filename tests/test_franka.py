@@ -394,3 +394,36 @@ def test_a_refused_realtime_priority_stops_an_enforcing_run_and_only_warns_other
     else:
         assert r.stdout.strip() == "got 0 False"
         assert "runs at normal priority: realtime priority 80 was refused" in r.stderr
+
+
+@pytest.mark.slow
+def test_constrained_ilc_on_the_simulated_fr3_keeps_its_commands_within_the_hard_limits(
+        ns: Namespace, sim: Simulator, tmp_path: Path) -> None:
+    """Effort bounds 1.5 N m below the hard limits asserted here (the room for the
+    learner's Panda model's error on the FR3: trial 1 measured up to 1.1 N m beyond the
+    bound), on joints 2 and 4, whose learned unconstrained torques (26.8, 18.1 N m on
+    this trial) reach past them; the rate bound is the FCI's 1000 N m/s."""
+    from ilc_pin.store.results import load_run
+
+    bound = [87.0, 25.0, 87.0, 17.0, 12.0, 12.0, 12.0]
+    hard = np.array(bound) + 1.5
+    data = yaml.safe_load(TORQUE.read_text())
+    data["learning"]["updates"][0]["constraints"] = {"effort": bound, "rate": 1000.0,
+                                                         "model_passes": 3}
+    path = tmp_path / "constrained.yaml"
+    path.write_text(yaml.safe_dump(data))
+    out = tmp_path / "run"
+    r = run(ns, "run", str(path), "--out", str(out), *SHORT, "--set", "stop.max_iterations=2")
+    assert r.returncode == 0, r.stderr
+    state = json.loads((out / "session.json").read_text())
+    assert len(state["commands"]) == 3
+    for command in state["commands"]:  # the gate checked each: nothing broken or clipped
+        assert command["safety"]["ok"] and command["safety"]["violations"] == []
+        assert command["safety"]["clipped"] == []
+    trials = load_run(out).trials
+    assert np.abs(trials[0].u[:, 3]).max() > hard[3]  # trial 0, feedback only, does not
+    for trial in trials[1:]:
+        assert np.all(np.abs(trial.u).max(axis=0) <= hard)
+        assert np.abs(np.diff(trial.u, axis=0)).max() / 1e-3 <= 1000.0
+    J = summary(out)["J"]
+    assert J[2] < J[0] / 50, J

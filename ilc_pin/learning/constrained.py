@@ -5,11 +5,18 @@ trial), plus bounds on the applied input, its rate and the predicted joint posit
 velocities (`constrained_qp.py`). Each update first takes the unconstrained minimiser (the
 Riccati sweep): if the linear model predicts it within every bound it is also the
 constrained minimiser (the QP is convex) and is returned as it is. Otherwise the sparse
-QP is solved by PIQP (a proximal interior-point method) with its multistage KKT solver,
-which factorises the stage-ordered problem block by block in O(N (nx + nv)^3). With a
-frozen linearization the solver is set up once and each update only changes the vectors
-(the symbolic factorisation and the scaling are reused; an interior-point method starts
+QP is solved by the primal-dual active-set method of `active_set.py` (one Riccati
+recursion per step, warm-started from the last update's active set); where that method
+does not apply or does not converge, by PIQP (a proximal interior-point method) with its
+multistage KKT solver, which factorises the stage-ordered problem block by block in
+O(N (nx + nv)^3), for this and every later update. With a frozen linearization PIQP is
+set up once and each update only changes the vectors (an interior-point method starts
 each solve from its own centred point, so the last solution is not reused as a start).
+
+With `model_passes` > 0 and the learner's model (`use_model`), the new input is then run
+on that (nonlinear) model, whose trial is what the safety gate checks; where its applied
+input leaves an effort or rate bound, the bounds of the rows are moved by the model's
+error (its rows less the linear prediction's) and the QP solved again.
 """
 
 from __future__ import annotations
@@ -20,9 +27,11 @@ import numpy as np
 
 from ilc_pin.errors import LinearizationError, SolverError
 from ilc_pin.learning import constrained_qp as cq
+from ilc_pin.learning.active_set import ActiveSet
 from ilc_pin.learning.base import LearnerModel
 from ilc_pin.learning.linearization import Linearization
 from ilc_pin.learning.norm_optimal import NormOptimal, riccati_apply
+from ilc_pin.sim.rollout import TrialRunner
 from ilc_pin.trial import Trial
 
 log = logging.getLogger(__name__)
@@ -44,7 +53,8 @@ def backed_off(b: cq.Bounds) -> cq.Bounds:
     if q_min is not None and q_max is not None:
         pad = BACKOFF * np.maximum(np.abs(q_min), np.abs(q_max))
         q_min, q_max = q_min + pad, q_max - pad
-    return cq.Bounds(shrink(b.effort), shrink(b.rate), q_min, q_max, shrink(b.v_max))
+    return cq.Bounds(shrink(b.effort), shrink(b.rate), q_min, q_max, shrink(b.v_max),
+                     b.feedforward_rate)
 
 
 class PiqpSolver:
@@ -94,8 +104,24 @@ class ConstrainedNormOptimal(NormOptimal):
         self.max_iter = 250
         self._qp: tuple[Linearization, np.ndarray, cq.Structure, PiqpSolver | None] | None = None
         self.qp_solves = 0
+        #: solve by the active-set method first (active_set.py), PIQP where it does not apply
+        self.active_set = True
+        #: start the active-set method from the last update's active set
+        self.warm_start = True
+        #: per QP solved: the active-set method's Riccati steps (0: solved by PIQP)
+        self.steps: list[int] = []
+        self._as: tuple[cq.Structure, ActiveSet] | None = None
+        #: the learner's model's trial runner (`use_model`), None: no model check
+        self.model: TrialRunner | None = None
+        #: model checks after the QP (`ConstraintsCfg.model_passes`)
+        self.model_passes = 0
         super().__init__(learner, Q, R, S, "riccati", along)
         self.P_in = np.eye(learner.nv) if learner.input_gain is None else learner.input_gain
+
+    def use_model(self, model: TrialRunner) -> None:
+        """Check each step on `model`, the learner's model's trial runner
+        (prediction.model_runner): see `model_passes`."""
+        self.model = model
 
     def delta(self, trial: Trial) -> np.ndarray:
         if self.unusable is not None:
@@ -104,9 +130,50 @@ class ConstrainedNormOptimal(NormOptimal):
         du = self.unconstrained(trial, lin)
         st = self._structure(lin, trial)
         vec = self._vectors(st, lin, trial)
-        if self.within(st, vec, cq.stack(du, cq.rollout(lin, du))):
-            return du
-        return self.solve_qp(lin, trial, st, vec)
+        z0 = cq.stack(du, cq.rollout(lin, du))
+        if not self.within(st, vec, z0):
+            du = self.solve_qp(lin, trial, st, vec, z0)
+        vec0 = vec
+        for _ in range(self.model_passes if self.model is not None else 0):
+            d = self.model_error(st, lin, trial, du)
+            if d is None:
+                break
+            vec = cq.Vectors(vec0.c, vec0.l - d, vec0.h - d, vec0.x_lb, vec0.x_ub)
+            du = self.solve_qp(lin, trial, st, vec, z0)
+        else:
+            if self.model_passes and self.model_error(st, lin, trial, du) is not None:
+                log.warning("constrained update: after %d passes the learner's model still "
+                            "predicts the next trial's input beyond its bounds",
+                            self.model_passes)
+        return du
+
+    def model_error(self, st: cq.Structure, lin: Linearization, trial: Trial,
+                    du: np.ndarray) -> np.ndarray | None:
+        """Where the learner's model's trial with u_ff + du leaves an effort or rate bound:
+        its rows (G z's) less the linear model's, shape (rows,), by which the rows' bounds
+        are moved for the next pass (so that the linear prediction plus this error is
+        within them); None if the model's trial is within every such bound (or diverges:
+        nothing to compare), or there is no model (`use_model`)."""
+        if self.model is None or not st.G.shape[0]:
+            return None
+        pred = self.model.run(0, trial.u_ff + du)
+        if pred.diverged:
+            return None
+        b, c = self.qp_bounds, self.command(trial)
+        out, over = [], False
+        if b.effort is not None:
+            out.append(pred.u - c)
+            over |= bool(np.any(np.abs(pred.u) > self.bounds.effort))
+        if b.rate is not None:
+            out.append(np.diff(pred.u - c, axis=0))
+            over |= bool(np.any(np.abs(np.diff(pred.u, axis=0)) / self.learner.dt
+                                > self.bounds.rate))
+        if not over:
+            return None
+        if st.ff_rate_rows:  # the feedforward is what is commanded: no model error
+            out.append(np.zeros((st.N - 1, st.nv)))
+        g_model = np.concatenate([x.ravel() for x in out])
+        return g_model - st.G @ cq.stack(du, cq.rollout(lin, du))
 
     def unconstrained(self, trial: Trial, lin: Linearization | None = None) -> np.ndarray:
         """The unconstrained norm-optimal du (`NormOptimal` without its projection onto
@@ -119,17 +186,45 @@ class ConstrainedNormOptimal(NormOptimal):
         return self.solve(lin, e, u, self.Q, self.R, self.S)
 
     def solve_qp(self, lin: Linearization, trial: Trial, st: cq.Structure | None = None,
-                 vec: cq.Vectors | None = None) -> np.ndarray:
-        """du from the QP (also where the unconstrained du is within the bounds)."""
+                 vec: cq.Vectors | None = None, z0: np.ndarray | None = None) -> np.ndarray:
+        """du from the QP (also where the unconstrained du is within the bounds); z0: the
+        unconstrained solution if already computed."""
         st = self._structure(lin, trial) if st is None else st
         vec = self._vectors(st, lin, trial) if vec is None else vec
         assert self._qp is not None
+        self.qp_solves += 1
+        if self.active_set and not st.ff_rate_rows and np.linalg.cond(self.P_in) < 1e12:
+            z0 = self._z0(lin, trial) if z0 is None else z0
+            found = self._active_set(lin, trial).solve(vec, z0)
+            if found is not None:
+                self.steps.append(found.steps)
+                return cq.split(st, found.z)[0]
+            self.active_set = False  # it did not converge: PIQP from now on
+            log.info("constrained update: the active-set method did not converge; PIQP "
+                     "solves this and the later updates")
+        self.steps.append(0)
         solver = self._qp[3]
         if solver is None:
             solver = PiqpSolver(st, vec, self.eps, self.max_iter)
             self._qp = self._qp[:3] + (solver,)
-        self.qp_solves += 1
         return cq.split(st, solver.solve(vec))[0]
+
+    def _z0(self, lin: Linearization, trial: Trial) -> np.ndarray:
+        du = self.unconstrained(trial, lin)
+        return cq.stack(du, cq.rollout(lin, du))
+
+    def _active_set(self, lin: Linearization, trial: Trial) -> ActiveSet:
+        """The active-set solver of the current structure (kept with it: its last active
+        set is the next update's warm start)."""
+        assert self._qp is not None
+        if self._as is None or self._as[0] is not self._qp[2]:
+            solver = ActiveSet(self._qp[2], lin, self._qp[1], self.P_in, self.Q, self.R,
+                               self.S)
+            if self._as is not None:  # a new linearization: the same rows, the last set
+                solver.W = self._as[1].W
+            solver.warm = self.warm_start
+            self._as = (self._qp[2], solver)
+        return self._as[1]
 
     def within(self, st: cq.Structure, vec: cq.Vectors, z: np.ndarray) -> bool:
         """Whether z meets every bound of the QP (to FEASIBILITY_TOL)."""
@@ -153,7 +248,7 @@ class ConstrainedNormOptimal(NormOptimal):
     def _vectors(self, st: cq.Structure, lin: Linearization, trial: Trial) -> cq.Vectors:
         return cq.vectors(st, self.Q, self.S, lin.C, trial.e[1:], trial.u_ff,
                           self.command(trial), trial.q, trial.v, self.qp_bounds,
-                          self.learner.dt)
+                          self.learner.dt, trial.u_ff @ self.P_in.T)
 
     def command(self, trial: Trial) -> np.ndarray:
         """c_k = P u_ff_k + u_fb_k, the trial's input before saturation, shape (N, nv)."""
