@@ -13,7 +13,8 @@ The simulator and this script must share a loopback-only network namespace:
 
     scripts/franky_sim_ns.sh python benchmarks/franka_study.py [--quick]
 
-(--quick: at most 3 trials per run). The simulator runs at 0.3-1x real time on a busy
+(--quick: at most 3 trials per run; --cpus-may-sleep: without the PM QoS request that
+keeps the CPUs out of deep idle states during the 1 kHz loop). The simulator runs at 0.3-1x real time on a busy
 2-core machine (robot time is what the trial is indexed by, so that changes no figure but
 the wall times); the callback times are those of this machine's load, printed with it.
 """
@@ -43,11 +44,12 @@ LAWS = {"norm_optimal": ([], 10), "2.b": ([LAW_2B], 30)}
 TOL = 1e-6
 
 
-def study(config: Path, law: str, out: Path, max_iterations: int) -> dict:
+def study(config: Path, law: str, out: Path, max_iterations: int,
+          extra: tuple[str, ...] = ()) -> dict:
     overrides, _ = LAWS[law]
     stamps: list[float] = []
     start = time.perf_counter()
-    summary, _ = run_config(config, out, overrides=[*SIM, *overrides,
+    summary, _ = run_config(config, out, overrides=[*SIM, *overrides, *extra,
                                                     f"stop.max_iterations={max_iterations}"],
                             on_trial=lambda p: stamps.append(time.perf_counter()))
     J = [np.nan if j is None else j for j in summary["J"]]
@@ -70,13 +72,17 @@ def study(config: Path, law: str, out: Path, max_iterations: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="at most 3 trials per run")
+    ap.add_argument("--cpus-may-sleep", action="store_true",
+                    help="plant.franka.keep_cpus_awake=false (no PM QoS request)")
     args = ap.parse_args()
     print(f"load average at start: {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
           f"({os.cpu_count()} cores)")
     with tempfile.TemporaryDirectory() as tmp:
         for name, config in CONFIGS.items():
             for law, (_, limit) in LAWS.items():
-                r = study(config, law, Path(tmp) / f"{name}_{law}", 2 if args.quick else limit)
+                extra = ("plant.franka.keep_cpus_awake=false",) if args.cpus_may_sleep else ()
+                r = study(config, law, Path(tmp) / f"{name}_{law}", 2 if args.quick else limit,
+                          extra)
                 print(f"\n{name}, {law}: stop {r['stop']}; trials to J < {TOL:g}: "
                       f"{r['to_tol'] if r['to_tol'] is not None else 'not reached'}")
                 print("  J: " + " ".join(f"{j:.3g}" for j in r["J"]))

@@ -349,14 +349,25 @@ def _policy() -> tuple[int, int]:
     return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
 
 
+def _cpu_latency() -> int:
+    """The kernel's PM QoS CPU latency limit now [us] (2e9: no request held)."""
+    import struct
+
+    with open("/dev/cpu_dma_latency", "rb") as f:
+        return struct.unpack("i", f.read(4))[0]
+
+
 def test_the_1khz_loop_runs_under_sched_fifo_at_the_priority_and_drops_it_after() -> None:
     from ilc_pin.session.franka import realtime_priority
 
-    before = _policy()
-    assert before[0] != os.SCHED_FIFO
+    before, idle = _policy(), _cpu_latency()
+    assert before[0] != os.SCHED_FIFO and idle > 0
     with realtime_priority(80, enforce=True) as got:
         assert got == 80 and _policy() == (os.SCHED_FIFO, 80)
-    assert _policy() == before
+        assert _cpu_latency() == 0  # no CPU idles deeper than a 0 us wake-up meanwhile
+    assert _policy() == before and _cpu_latency() == idle
+    with realtime_priority(80, enforce=True, awake=False) as got:  # keep_cpus_awake: false
+        assert got == 80 and _cpu_latency() == idle
     with pytest.raises(ZeroDivisionError), realtime_priority(35, enforce=False):
         assert _policy() == (os.SCHED_FIFO, 35)
         1 / 0  # an error in the loop (a reflex) must not leave the learner at realtime

@@ -262,7 +262,10 @@ class FrankaCfg(Strict):
     quintic path tracked in libfranka's torque control, then the trial in the same
     control) or `franky` (franky-control's JointMotion on the robot's joint position
     interface at relative dynamics factor `speed_factor`, in a child process, then a wait
-    at rest; needs franky-control, in ilc_pin[franka])."""
+    at rest; needs franky-control, in ilc_pin[franka]); keep_cpus_awake: while the loop
+    runs at realtime priority, ask the kernel (PM QoS, /dev/cpu_dma_latency) to keep every
+    CPU out of deep idle states, as realtime test tools do: the tick then starts with warm
+    caches (docs/guide/franka.md has what it changed against the simulator)."""
 
     host: str
     client: Literal["pylibfranka"] = "pylibfranka"
@@ -279,6 +282,7 @@ class FrankaCfg(Strict):
     connect_timeout: Annotated[float, Field(gt=0.0, le=5.0)] = 3.0
     priority: Annotated[int, Field(ge=0, le=99)] = 80
     homing: Literal["torque", "franky"] = "torque"
+    keep_cpus_awake: bool = True
 
     @section_validator(mode="after")
     def _gains(self) -> "FrankaCfg":

@@ -240,11 +240,13 @@ def longest_gap(index: np.ndarray, N: int) -> int:
 
 
 @contextmanager
-def realtime_priority(priority: int, enforce: bool, warn: bool = True) -> Iterator[int]:
+def realtime_priority(priority: int, enforce: bool, warn: bool = True,
+                      awake: bool = True) -> Iterator[int]:
     """Run the block under SCHED_FIFO at `priority` (1-99) and give back the priority it
     got: `priority`, or 0 where the operating system refuses (then RobotFailed if
-    `enforce`, else a warning if `warn`). The previous policy is restored after the block, so the
-    learning update between trials never runs at realtime priority."""
+    `enforce`, else a warning if `warn`). At realtime priority and with `awake` the CPUs
+    are also kept out of deep idle states (`hold_cpu_latency`). The previous policy is restored after the
+    block, so the learning update between trials never runs at realtime priority."""
     if priority == 0:
         yield 0
         return
@@ -267,10 +269,40 @@ def realtime_priority(priority: int, enforce: bool, warn: bool = True) -> Iterat
                         "refused (%s); %s", priority, exc, how)
         yield 0
         return
+    qos = hold_cpu_latency() if awake else None
     try:
         yield priority
     finally:
+        if qos is not None:
+            os.close(qos)
         os.sched_setscheduler(0, before[0], before[1])
+
+
+#: The kernel's PM QoS interface: while a process holds it open with a value written, no
+#: CPU enters an idle state whose wake-up takes longer than that many microseconds.
+CPU_LATENCY = "/dev/cpu_dma_latency"
+
+
+def hold_cpu_latency() -> int | None:
+    """Ask the kernel to keep every CPU out of deep idle states (a latency of 0 us through
+    PM QoS, as realtime test tools such as cyclictest do) until the returned descriptor is
+    closed; None where the interface is missing or not writable (nothing else changes).
+    A CPU that idles shallowly wakes the 1 kHz loop with warm caches: against franky-sim
+    on an otherwise idle machine the tick's p99.9 was 86-111 us with it, 123-959 us
+    without (docs/guide/franka.md)."""
+    import struct
+
+    try:
+        fd = os.open(CPU_LATENCY, os.O_WRONLY)
+    except OSError as exc:
+        log.debug("no PM QoS request (%s): CPUs may idle deeply between ticks", exc)
+        return None
+    try:
+        os.write(fd, struct.pack("i", 0))
+    except OSError:
+        os.close(fd)
+        return None
+    return fd
 
 
 class FrankaArm:
@@ -365,8 +397,8 @@ class FrankaArm:
         Kp, Kv = np.asarray(command.Kp, float), np.asarray(command.Kv, float)
         if c.interface == "joint_impedance":
             Kp, Kv = np.diag(c.stiffness), np.diag(c.damping)
-        with realtime_priority(c.priority, c.realtime == "enforce",
-                               warn=not self._warned) as priority:
+        with realtime_priority(c.priority, c.realtime == "enforce", warn=not self._warned,
+                               awake=c.keep_cpus_awake) as priority:
             self._warned = self._warned or priority < c.priority
             if c.homing == "torque":
                 self._home(ctl, command.q0, np.diag(HOME_K), np.diag(HOME_D))
