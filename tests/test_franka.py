@@ -383,14 +383,15 @@ logging.basicConfig(level=logging.WARNING, format="%(message)s")
 from ilc_pin.session.external import RobotFailed
 from ilc_pin.session.franka import realtime_priority
 try:
-    with realtime_priority(80, enforce=sys.argv[1] == "enforce") as got:
+    with realtime_priority(80, enforce=sys.argv[1] == "enforce",
+                           warn=sys.argv[1] != "ignore_again") as got:
         print("got", got, os.sched_getscheduler(0) == os.SCHED_FIFO)
 except RobotFailed as exc:
     print("failed", exc)
 """
 
 
-@pytest.mark.parametrize("realtime", ["enforce", "ignore"])
+@pytest.mark.parametrize("realtime", ["enforce", "ignore", "ignore_again"])
 def test_a_refused_realtime_priority_stops_an_enforcing_run_and_only_warns_otherwise(
         realtime: str) -> None:
     # an unprivileged user (nobody) without an rtprio limit: the kernel refuses SCHED_FIFO
@@ -404,7 +405,8 @@ def test_a_refused_realtime_priority_stops_an_enforcing_run_and_only_warns_other
         assert "rtprio" in r.stdout and "plant.franka.priority: 0" in r.stdout
     else:
         assert r.stdout.strip() == "got 0 False"
-        assert "runs at normal priority: realtime priority 80 was refused" in r.stderr
+        warned = "runs at normal priority: realtime priority 80 was refused" in r.stderr
+        assert warned is (realtime == "ignore")  # once per run, not at every trial
 
 
 @pytest.mark.slow

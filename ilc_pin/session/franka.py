@@ -245,28 +245,31 @@ def realtime_priority(priority: int, enforce: bool, warn: bool = True,
     """Run the block under SCHED_FIFO at `priority` (1-99) and give back the priority it
     got: `priority`, or 0 where the operating system refuses (then RobotFailed if
     `enforce`, else a warning if `warn`). At realtime priority and with `awake` the CPUs
-    are also kept out of deep idle states (`hold_cpu_latency`). The previous policy is restored after the
-    block, so the learning update between trials never runs at realtime priority."""
+    are also kept out of deep idle states (`hold_cpu_latency`). The previous policy is
+    restored after the block, so the learning update between trials never runs at
+    realtime priority."""
     if priority == 0:
         yield 0
         return
-    setter = getattr(os, "sched_setscheduler", None)
+    refused = None
     try:
-        if setter is None:
-            raise PermissionError("this operating system has no SCHED_FIFO")
         before = os.sched_getscheduler(0), os.sched_getparam(0)
-        setter(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (PermissionError, OSError) as exc:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except AttributeError:  # no SCHED_FIFO on this operating system
+        refused = "this operating system has no SCHED_FIFO"
+    except OSError as exc:
+        refused = str(exc)
+    if refused is not None:
         how = ("run as root, or allow realtime priorities (an `rtprio 99` line for your user "
                "in /etc/security/limits.conf, then log in again)")
         if enforce:
             raise RobotFailed(
-                f"cannot run the 1 kHz loop at realtime priority {priority} ({exc}): {how}; "
-                "or set plant.franka.priority: 0 (normal scheduling, only for a "
-                "simulator)") from None
+                f"cannot run the 1 kHz loop at realtime priority {priority} ({refused}): "
+                f"{how}; or set plant.franka.priority: 0 (normal scheduling, only for a "
+                "simulator)")
         if warn:
             log.warning("the 1 kHz loop runs at normal priority: realtime priority %d was "
-                        "refused (%s); %s", priority, exc, how)
+                        "refused (%s); %s", priority, refused, how)
         yield 0
         return
     qos = hold_cpu_latency() if awake else None
