@@ -42,7 +42,7 @@ from typing import Callable
 import numpy as np
 
 from ilc_pin.experiment import Experiment
-from ilc_pin.learning.base import Update
+from ilc_pin.learning.base import ProbingUpdate, Update
 from ilc_pin.learning.laws import LawUpdate
 from ilc_pin.learning.linearization import Linearization, Linearizer
 from ilc_pin.learning.norm_optimal import NormOptimal, riccati_apply, solve_riccati
@@ -273,6 +273,11 @@ def check(exp: Experiment, max_lifted: int = MAX_LIFTED) -> list[PhaseCheck]:
             verdict = "no learning updates: nothing to converge"
             if tol is None:  # its trials still count against max_iterations
                 budget -= n
+        elif any(isinstance(u, ProbingUpdate) for u in ups):
+            verdict = ("no prediction possible: model-free ILC measures its gradient on the "
+                       "robot with probe trials and never uses the learner's model, so the "
+                       "model cannot predict it; to see what the model expects, check the "
+                       "same config with law: norm_optimal (or law: gradient)")
         elif not all(isinstance(u, (LawUpdate, NormOptimal)) for u in ups):
             verdict = ("no prediction possible: " + ", ".join(
                 describe(u) for u in ups if not isinstance(u, (LawUpdate, NormOptimal)))

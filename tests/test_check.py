@@ -219,3 +219,12 @@ def test_with_constraints_the_prediction_is_the_constrained_updates(tmp_path) ->
     assert not summary["converged"]
     # the predicted J stays above what the bound allows, as the run's does
     assert bounded.J_pred[-1] > 1e-6 and min(summary["J"]) > 1e-6
+
+
+def test_a_model_free_config_gets_a_verdict_that_says_why_and_what_to_check_instead(
+        capsys) -> None:
+    assert main(["check", str(ROOT / "configs" / "model_free" / "ur5_mujoco_wrong_model.yaml")
+                 ]) == 4
+    out = capsys.readouterr().out
+    assert "model-free ILC measures its gradient on the robot" in out
+    assert "check the same config with law: norm_optimal" in out
