@@ -21,27 +21,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
-import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from ilc_pin.config.sections import Config, InertiaCfg, ModelFreeCfg, UpdateCfg, load_config
-from ilc_pin.experiment import build_experiment
-from ilc_pin.model.robot import link_inertias, load_robot
+from ilc_pin.config.sections import Config, InertiaCfg, ModelFreeCfg, load_config  # noqa: E402
+from ilc_pin.model.robot import link_inertias, load_robot  # noqa: E402
+# the same two MuJoCo configs, law 2.b gains and stop as the study with the URDF's inertias
+import mujoco_study  # noqa: E402
+from mujoco_study import CONFIGS, LAW_2B, MAX_UPDATES, TOLERANCE  # noqa: E402
 
-CONFIGS = {"UR5, position channel": REPO / "configs/robot/ur5_mujoco_position.yaml",
-           "Panda, torque channel": REPO / "configs/robot/panda_mujoco_torque.yaml"}
-LAW_2B = {
-    "ur5": UpdateCfg(law=2, operator="b", Lp=0.5, Lv=0.01),
-    "panda": UpdateCfg(law=2, operator="b", Lp=[53.0, 155.0, 98.0, 96.0, 4.3, 5.4, 0.67],
-                       Lv=[13.3, 38.8, 24.6, 23.9, 1.1, 1.35, 0.17]),
-}
 LAWS = ("model-free (baseline trial)", "model-free (baseline mean)", "norm-optimal", "2.b")
-TOLERANCE, MAX_UPDATES, INERTIA_SCALE = 1e-6, 60, 0.5
+INERTIA_SCALE = 0.5
 
 
 def wrong_model(cfg: Config) -> Config:
@@ -60,28 +54,25 @@ def variant(cfg: Config, law: str) -> Config:
                               baseline="mean" if "mean" in law else "trial")
         updates = [update]
     else:
-        updates = list(cfg.learning.updates) if law == "norm-optimal" else [LAW_2B[cfg.robot.source]]
+        updates = (list(cfg.learning.updates) if law == "norm-optimal"
+                   else [LAW_2B[cfg.robot.source]])
     stop = cfg.stop.replace(update={"tolerance": TOLERANCE, "max_iterations": MAX_UPDATES})
     return cfg.replace(update={"learning": cfg.learning.replace(update={"updates": updates}),
                                "stop": stop})
 
 
 def run(cfg: Config, out: Path) -> dict:
-    if out.exists():
-        shutil.rmtree(out)
-    exp = build_experiment(cfg)
-    start = time.perf_counter()
-    summary = exp.loop.run(out, cfg.resolved())
-    seconds = time.perf_counter() - start
-    J = summary["J"]
-    purposes = summary.get("purposes") or ["learning"] * len(J)
+    """mujoco_study's run, with the trials counted to J < tolerance among learning trials
+    (probes included in the count) and the best learning trial's J."""
+    r = mujoco_study.run(cfg, out)
+    J, purposes = r["J"], r["purposes"]
     learning = [i for i, p in enumerate(purposes) if p == "learning"]
     below = next((i for i in learning if J[i] is not None and J[i] < TOLERANCE), None)
     finite = [J[i] for i in learning if J[i] is not None]
     return {"J": J, "purposes": purposes, "trials_to_tol": below,
             "learning_to_tol": None if below is None else learning.index(below),
-            "best_J": min(finite) if finite else None, "stop_reason": summary["stop_reason"],
-            "trials": len(J), "seconds": seconds}
+            "best_J": min(finite) if finite else None, "stop_reason": r["stop_reason"],
+            "trials": len(J), "seconds": r["seconds"]}
 
 
 def table(rows: list[dict]) -> str:

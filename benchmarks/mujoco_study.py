@@ -60,7 +60,8 @@ def run(cfg: Config, out: Path) -> dict:
     J = summary["J"]
     below = next((i for i, j in enumerate(J) if j is not None and j < TOLERANCE), None)
     return {"J": J, "trials_to_tol": below, "stop_reason": summary["stop_reason"],
-            "seconds": seconds, "seconds_per_trial": seconds / max(len(J), 1)}
+            "seconds": seconds, "seconds_per_trial": seconds / max(len(J), 1),
+            "purposes": summary.get("purposes") or ["learning"] * len(J)}
 
 
 def table(rows: list[dict]) -> str:
