@@ -214,15 +214,20 @@ def session_files(template: Path) -> list[str]:
                   if p.is_file() and p.name != ".lock")
 
 
+def damaged_copy(template: Path, directory: Path, data: st.DataObject) -> Path:
+    """A fresh copy of the session template at `directory` with one drawn damage."""
+    shutil.rmtree(directory, ignore_errors=True)
+    shutil.copytree(template, directory)
+    damage(directory, *data.draw(session_damage(session_files(template))))
+    return directory
+
+
 @FUZZ
 @given(data=st.data())
 def test_a_step_on_a_mutated_session_records_or_refuses_it_unchanged(session_template,
                                                                      tmp_path, data):
     cfg, template, log = session_template
-    directory = tmp_path / "s"
-    shutil.rmtree(directory, ignore_errors=True)
-    shutil.copytree(template, directory)
-    damage(directory, *data.draw(session_damage(session_files(template))))
+    directory = damaged_copy(template, tmp_path / "s", data)
     before = snapshot(directory)
     with time_limit(120):
         try:
@@ -241,10 +246,7 @@ def test_a_step_on_a_mutated_session_records_or_refuses_it_unchanged(session_tem
 def test_step_on_a_mutated_session_exits_0_2_or_3_without_a_traceback(session_template,
                                                                       tmp_path, data):
     cfg, template, log = session_template
-    directory = tmp_path / "s"
-    shutil.rmtree(directory, ignore_errors=True)
-    shutil.copytree(template, directory)
-    damage(directory, *data.draw(session_damage(session_files(template))))
+    directory = damaged_copy(template, tmp_path / "s", data)
     before = snapshot(directory)
     proc = subprocess.run([sys.executable, "-m", "ilc_pin", "step", str(cfg), "--session",
                            str(directory), "--measured", str(log)],

@@ -76,6 +76,8 @@ I_MAX = 5.0
 #: "At rest": |q_dot| below this [rad/s] for REST_TICKS ticks in a row.
 REST_SPEED = 2e-3
 REST_TICKS = 50
+#: The Coriolis torque added on the torque interface: none (joint_impedance adds the arm model's).
+ZERO = (0.0,) * 7
 
 
 def import_client(client: str = "pylibfranka") -> ModuleType:
@@ -553,14 +555,12 @@ class FrankaArm:
             t = state.time.to_sec()
             k = int(round((t - t0) * 1000.0))
             q, dq = state.q, state.dq
+            c = coriolis(state) if coriolis is not None else ZERO
             if diagonal:
                 row = rows[k if k < N else N]
-                tau = [row[i] - kp[i] * q[i] - kv[i] * dq[i] for i in joints]
+                tau = [row[i] - kp[i] * q[i] - kv[i] * dq[i] + c[i] for i in joints]
             else:
-                tau = (base[k if k < N else N] - K @ array(q + dq)).tolist()
-            if coriolis is not None:
-                c = coriolis(state)
-                tau = [tau[i] + c[i] for i in joints]
+                tau = (base[k if k < N else N] - K @ array(q + dq) + array(c)).tolist()
             cmd = Torques(tau)
             if k >= N:
                 cmd.motion_finished = True
