@@ -394,9 +394,11 @@ except RobotFailed as exc:
 @pytest.mark.parametrize("realtime", ["enforce", "ignore", "ignore_again"])
 def test_a_refused_realtime_priority_stops_an_enforcing_run_and_only_warns_otherwise(
         realtime: str) -> None:
-    # an unprivileged user (nobody) without an rtprio limit: the kernel refuses SCHED_FIFO
-    r = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups",
-                        sys.executable, "-c", REFUSED, realtime], capture_output=True,
+    # without CAP_SYS_NICE and with an rtprio limit of 0 the kernel refuses SCHED_FIFO (the
+    # same user, so that the child can read the repository wherever it is checked out)
+    r = subprocess.run(["prlimit", "--rtprio=0:0", "setpriv", "--bounding-set=-sys_nice",
+                        "--inh-caps=-sys_nice", sys.executable, "-c", REFUSED, realtime],
+                       capture_output=True,
                        text=True, timeout=60, env=os.environ | {"PYTHONPATH": str(ROOT)},
                        cwd="/")
     assert r.returncode == 0, r.stderr
