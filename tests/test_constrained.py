@@ -137,19 +137,85 @@ def test_the_active_set_method_finds_the_interior_point_solvers_minimiser() -> N
         assert fast.steps[-1] == 1
 
 
-def test_with_no_row_active_the_active_set_step_is_the_unconstrained_update() -> None:
+def active_set_solver(bounds_of=tight_bounds, N: int = 40):
     from ilc_pin.learning.active_set import ActiveSet
 
-    learner, trial = case()
-    update = ConstrainedNormOptimal(learner, Q, R, None, tight_bounds(learner, trial))
+    learner, trial = case(N)
+    update = ConstrainedNormOptimal(learner, Q, R, None, bounds_of(learner, trial))
     lin = Linearizer(learner)(trial)
     st = update._structure(lin, trial)
     vec = update._vectors(st, lin, trial)
     solver = ActiveSet(st, lin, update.feedback_jacobian(lin, trial), update.P_in, Q, R,
                        np.zeros((2, 2)))
-    z, _ = solver.equality_qp(np.zeros(len(vec.l), np.int8), vec)
+    return learner, trial, st, vec, solver
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_with_no_row_active_the_active_set_step_is_the_unconstrained_update(
+        compiled: bool) -> None:
+    learner, trial, st, vec, solver = active_set_solver()
+    solver.use_fast = compiled
+    z, _, _ = solver.equality_qp(np.zeros(len(vec.l), np.int8), vec)
     np.testing.assert_allclose(cq.split(st, z)[0], unconstrained(learner, trial), rtol=0,
                                atol=1e-8)
+
+
+def some_rows(st: cq.Structure, rng: np.random.Generator) -> np.ndarray:
+    """An active set: effort rows of both joints in runs, rate rows in runs beside them
+    (some linking a run of effort rows, some alone), each at a random side."""
+    W = np.zeros(st.effort_rows + st.rate_rows, np.int8)
+    eff = W[:st.effort_rows].reshape(st.N, st.nv)
+    rate = W[st.effort_rows:].reshape(st.N - 1, st.nv)
+    eff[5:9, 0], eff[20:23, 1] = 1, -1
+    rate[9:13, 0], rate[14:18, 1], rate[30:33, 0] = -1, 1, 1
+    eff[35, 1] = 1
+    flip = rng.random(W.shape) < 0.2
+    return np.where(flip, -W, W).astype(np.int8)
+
+
+def test_the_compiled_active_set_step_is_the_python_reference() -> None:
+    """x, a and the gradient in a of `fast.linearize.box_lq` against equality_qp_python
+    and the adjoint sweep `gradient`, with effort and rate rows (the rate state carried),
+    and with effort rows alone; then a step that recomputes only the stages up to the
+    last changed one gives what a full recomputation gives."""
+    from ilc_pin.sim.fast import linearize as fast_linearize
+
+    assert fast_linearize.available()
+    rng = np.random.default_rng(3)
+    for bounds_of in (tight_bounds, lambda lr, tr: cq.Bounds(effort=tight_bounds(lr, tr).effort)):
+        _, _, st, vec, solver = active_set_solver(bounds_of)
+        W = some_rows(st, rng) if st.rate_rows else np.where(
+            rng.random(st.effort_rows) < 0.2, 1, 0).astype(np.int8)
+        W = solver.repaired(W)
+        fixed = solver.fixed_inputs(W, vec)
+        assert fixed is not None
+        z_ref, a_ref = solver.equality_qp_python(fixed, vec)
+        g_ref = solver.gradient(z_ref, vec)
+        solver.use_fast = True
+        z, a, g = solver.equality_qp(W, vec)
+        scale = np.abs(z_ref).max()
+        np.testing.assert_allclose(z, z_ref, rtol=0, atol=1e-9 * scale)
+        np.testing.assert_allclose(a, a_ref, rtol=0, atol=1e-9 * np.abs(a_ref).max())
+        np.testing.assert_allclose(g, g_ref, rtol=0, atol=1e-9 * np.abs(g_ref).max())
+        assert np.abs(g_ref).max() > 0 and np.count_nonzero(W) > 3
+        # the next step changes rows up to stage 25 only: stages after it are reused
+        W2 = W.copy()
+        W2[:st.effort_rows].reshape(st.N, st.nv)[24:26, 0] = 1
+        W2 = solver.repaired(W2)
+        z2, _, g2 = solver.equality_qp(W2, vec)
+        assert solver._last is not None
+        fresh = active_set_solver(bounds_of)[4]  # the same QP, its store empty
+        z3, _, g3 = fresh.equality_qp(W2, vec)
+        np.testing.assert_allclose(z2, z3, rtol=0, atol=1e-12 * scale)
+        np.testing.assert_allclose(g2, g3, rtol=0, atol=1e-12 * np.abs(g3).max())
+
+
+def test_the_compiled_rollout_of_the_linearization_is_the_python_one() -> None:
+    learner, trial = case()
+    lin = Linearizer(learner)(trial)
+    du = np.random.default_rng(0).normal(size=(lin.N, 2))
+    np.testing.assert_allclose(cq.rollout(lin, du), cq.rollout_python(lin, du), rtol=0,
+                               atol=1e-12)
 
 
 def ex1b(constraints: dict, **learning) -> dict:

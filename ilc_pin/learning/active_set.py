@@ -11,15 +11,25 @@ bound, the state x_k = (dx_k, a_{k-1}) augmented by the last input,
     a_kj = a_{k-1,j} + bound dT - (c_kj - c_{k-1,j})   (rate row (k-1, j) in W)
     a_kj = w_kj                                  (free)
 
-which `lq.lq_solve` solves in O(N (nx + 2 nv)^3). A run of rate rows in W that holds one
-effort row fixes every input of the run (from that row along the run); a run that would
-link two effort rows loses its rate rows (`repaired`). The multipliers of the rows in W
-follow from the gradient of the cost in a (one adjoint sweep) by a sparse least-squares
-solve. Then (Hintermueller, Ito and Kunisch's primal-dual active-set step) W becomes the
-rows of W whose multiplier has the right sign plus the rows the solution violates (once
-a W recurs, a cycle, the violated rows are added first and the wrong-signed dropped only
-when none is violated; a second cycle ends the method); when W no longer changes, the
-solution meets every bound and every multiplier has its sign: it is the QP's minimiser
+which one Riccati recursion solves in O(N (nx + 2 nv)^3). It is compiled
+(`fast.linearize.box_lq`), which builds each stage's matrices itself; after an update's
+first step it recomputes only the stages up to the last one whose fixed inputs changed
+(the recursion runs backwards, so the later stages' gains still hold). Without the
+compiled module, `equality_qp_python` builds the matrices for `lq.lq_solve` (the
+reference). A run of rate rows in W that holds one effort row fixes every input of the
+run (from that row along the run); a run that would link two effort rows loses its rate
+rows (`repaired`).
+
+The multipliers of the rows in W follow from the gradient g of the cost in a: mu_W = -g_W
+with effort rows alone, else by a sparse least-squares solve. The compiled step takes g
+from the recursion's costates, lam_{k+1} = dV_{k+1}/d dx_{k+1} (by the envelope theorem,
+the adjoint with the inputs held); the reference runs the adjoint sweep `gradient`.
+
+Then (Hintermueller, Ito and Kunisch's primal-dual active-set step) W becomes the rows of
+W whose multiplier has the right sign plus the rows the solution violates (once a W
+recurs, a cycle, the violated rows are added first and the wrong-signed dropped only when
+none is violated; a second cycle ends the method); when W no longer changes, the solution
+meets every bound and every multiplier has its sign: it is the QP's minimiser
 (the KKT conditions hold; the QP is convex).
 
 Not handled here (`solve` returns None and the caller falls back to the interior-point
@@ -43,6 +53,7 @@ from scipy.sparse.linalg import spsolve
 from ilc_pin.learning import constrained_qp as cq
 from ilc_pin.learning.linearization import Linearization
 from ilc_pin.learning.lq import lq_solve
+from ilc_pin.sim.fast import linearize as fast_linearize
 
 log = logging.getLogger(__name__)
 
@@ -84,6 +95,10 @@ class ActiveSet:
         self.Ga = sp.vstack([m for m, on in ((I, self.effort), (D, self.rate)) if on],
                             format="csr")
         self.W: np.ndarray | None = None  # the last update's active set
+        self.use_fast = True  # the compiled step (fast.linearize.box_lq) when available
+        self._work: np.ndarray | None = None  # its recursion's store
+        #: the (free, chained, f) inputs of the store's last step in this solve, or None
+        self._last: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.warm = True  # start from it (else from the rows z0 violates)
 
     # ---- the outer loop ---------------------------------------------------------------
@@ -94,13 +109,14 @@ class ActiveSet:
         W = self.W if self.W is not None and self.warm else self.violated(
             self.applied(z0), vec, np.zeros(len(vec.l), np.int8))
         seen, careful, changes = set(), False, []
+        self._last = None  # a new trial's vectors: the first step recomputes every stage
         for step in range(1, self.max_iter + 1):
             W = self.repaired(W)
             sol = self.equality_qp(W, vec)
             if sol is None:
                 return None
-            z, a = sol
-            mu = self.multipliers(W, z, a, vec)
+            z, a, grad = sol
+            mu = self.multipliers(W, grad)
             keep = np.where(W * mu >= -self.tol * max(1.0, np.abs(mu).max(initial=0.0)), W, 0)
             g = self.Ga @ a.ravel()
             new = self.violated(g, vec, W if careful else keep)
@@ -141,15 +157,50 @@ class ActiveSet:
         return bool(np.all(z <= vec.x_ub + self.tol) and np.all(z >= vec.x_lb - self.tol))
 
     # ---- one step: the QP with W as equalities ------------------------------------------
-    def equality_qp(self, W: np.ndarray,
-                    vec: cq.Vectors) -> tuple[np.ndarray, np.ndarray] | None:
-        """(z, a) of the QP with the rows of W as equalities, a: (N, nv); None if a joint's
-        input is fixed twice."""
-        st = self.st
-        N, nv, nx = st.N, st.nv, st.nx
+    def equality_qp(self, W: np.ndarray, vec: cq.Vectors
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(z, a, g) of the QP with the rows of W as equalities: a, the applied inputs'
+        change, and g, the gradient of the cost in a (`gradient`), each (N, nv); None if
+        a joint's input is fixed twice or a step's Hessian is not positive definite.
+        Compiled (`fast.linearize.box_lq`) when available, else `equality_qp_python`."""
         fixed = self.fixed_inputs(W, vec)
         if fixed is None:
             return None
+        if self.use_fast and fast_linearize.available():
+            const, chained, f = fixed
+            st = self.st
+            cv = vec.c.reshape(st.N, st.ns)
+            masks = (~(const | chained), chained, f)
+            if self._work is None:
+                self._work = fast_linearize.box_lq_work(st.N, st.nx, st.nv, self.rate)
+            start = None  # the stages whose inputs changed since the last step, at most
+            if self._last is not None:
+                changed = np.flatnonzero(np.any(
+                    (masks[0] != self._last[0]) | (masks[1] != self._last[1])
+                    | (masks[2] != self._last[2]), axis=1))
+                start = int(changed.max()) if len(changed) else 0
+            self._last = None  # until this step has filled the store
+            try:
+                dx, a, du, g = fast_linearize.box_lq(
+                    self.A_cl, self.BP, self.K, self.Pinv, self.RS, self.CQC, cv[:, :st.nv],
+                    cv[:, st.nv:], masks[0].astype(float), chained.astype(float), f,
+                    self.rate, self._work, start)
+            except np.linalg.LinAlgError:
+                return None
+            self._last = masks
+            return cq.stack(du, dx), a, g
+        sol = self.equality_qp_python(fixed, vec)
+        if sol is None:
+            return None
+        z, a = sol
+        return z, a, self.gradient(z, vec)
+
+    def equality_qp_python(self, fixed: tuple[np.ndarray, np.ndarray, np.ndarray],
+                           vec: cq.Vectors) -> tuple[np.ndarray, np.ndarray] | None:
+        """(z, a) of the QP with the inputs `fixed` (`fixed_inputs`) by `lq.lq_solve`,
+        a: (N, nv); None if a step's Hessian is not positive definite."""
+        st = self.st
+        N, nv, nx = st.N, st.nv, st.nx
         fixed_e, fixed_r, f = fixed
         free = ~(fixed_e | fixed_r)
         nr = nv if self.rate else 0
@@ -255,14 +306,15 @@ class ActiveSet:
                 const[run, j], chained[run, j] = True, False
         return const, chained, f
 
-    def multipliers(self, W: np.ndarray, z: np.ndarray, a: np.ndarray,
-                    vec: cq.Vectors) -> np.ndarray:
+    def multipliers(self, W: np.ndarray, g: np.ndarray) -> np.ndarray:
         """The multipliers mu of the rows of W (0 elsewhere), shape (rows,), from the
-        gradient g of the cost in a: g + Ga_W^T mu_W = 0 (least squares)."""
-        g = self.gradient(z, vec)
+        gradient g (N, nv) of the cost in a: g + Ga_W^T mu_W = 0 (least squares; with
+        effort rows alone Ga is the identity and mu_W = -g_W)."""
         rows = np.flatnonzero(W)
         mu = np.zeros(len(W))
-        if len(rows):
+        if len(rows) and not self.rate:
+            mu[rows] = -g.ravel()[rows]
+        elif len(rows):
             Gt = self.Ga[rows].T.tocsc()
             mu[rows] = spsolve((Gt.T @ Gt).tocsc(), -(Gt.T @ g.ravel()))
         return mu

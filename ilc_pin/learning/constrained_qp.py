@@ -26,6 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ilc_pin.learning.linearization import Linearization
+from ilc_pin.sim.fast import linearize as fast_linearize
 
 
 @dataclass(frozen=True)
@@ -146,7 +147,7 @@ def vectors(st: Structure, Q: np.ndarray, S: np.ndarray, C: np.ndarray, e: np.nd
     N, nv = st.N, st.nv
     c = np.empty((N, st.ns))
     c[:, :nv] = u_ff @ S.T
-    c[:, nv:] = -np.einsum("kji,jl,kl->ki", C[1:], Q, e)
+    c[:, nv:] = -np.einsum("kji,kj->ki", C[1:], e @ Q.T)
     lo, hi = [], []
     if bounds.effort is not None:
         lo.append((-bounds.effort - command).ravel())
@@ -185,7 +186,15 @@ def stack(du: np.ndarray, dx: np.ndarray) -> np.ndarray:
 
 
 def rollout(lin: Linearization, du: np.ndarray) -> np.ndarray:
-    """dx_1..dx_N of the linearization driven by du, shape (N, nx)."""
+    """dx_1..dx_N of the linearization driven by du, shape (N, nx); compiled
+    (`fast.linearize.lin_rollout`) when available, else `rollout_python`."""
+    if fast_linearize.available():
+        return fast_linearize.lin_rollout(lin.A, lin.B, du)
+    return rollout_python(lin, du)
+
+
+def rollout_python(lin: Linearization, du: np.ndarray) -> np.ndarray:
+    """`rollout` in Python, the reference."""
     dx, out = np.zeros(lin.A.shape[1]), np.empty((lin.N, lin.A.shape[1]))
     for k in range(lin.N):
         dx = lin.A[k] @ dx + lin.B[k] @ du[k]

@@ -339,6 +339,244 @@ void lq_into(const bp::object &A_obj, const bp::object &B_obj, const bp::object 
     raise(PyExc_ArithmeticError, "lq_into: a Qww is not positive definite");
 }
 
+// box_lq: one step of the constrained update's active-set method
+// (ilc_pin.learning.active_set.ActiveSet.equality_qp_python is the reference): the QP with
+// some of the applied inputs a_k fixed, as the LQ problem in (x_k, w_k), x_k = dx_k or
+// (dx_k, a_{k-1}) with a rate bound (nr = nv), solved by the Riccati recursion, and the
+// gradient of the cost in the inputs a taken as independent (the multipliers' right-hand
+// side), from the costates lam_{k+1} = dV_{k+1}/d dx_{k+1} of the recursion's value
+// function (the free inputs are optimal: the envelope theorem).
+//   a_kj = free_kj w_kj + chain_kj a_{k-1,j} + f_kj;  du_k = Pinv (a_k - Kf_k dx_k);
+//   dx_{k+1} = Acl_k dx_k + BP_k a_k;  cost: sum 1/2 du^T RS du + su_k^T du_k
+//   + sum_{k>=1} 1/2 dx_k^T CQC_k dx_k + qx_{k-1}^T dx_k (k = 1..N), and 1/2 w_kj^2 where
+//   a_kj is fixed (w_kj has no effect there and is held at 0).
+// Acl (N, nx, nx), BP (N, nx, nv), Kf (N, nv, nx) (Kf_0 = 0), Pinv, RS (nv, nv),
+// CQC (N+1, nx, nx), su (N, nv), qx (N, nx), masks = (free, chain, f) (3, N, nv) -> out
+// (4, N, max(nx, nv)): dx_1..dx_N, a, du and g = d cost / d a, each in its rows' first
+// nx or nv columns. work (N (m n + m + n n + n)) keeps the recursion's gains and
+// cost-to-go between calls: a call with start < N - 1 recomputes only stages 0..start and
+// takes the later ones from the last call, whose inputs must then equal this call's there.
+//
+// And the rollout of the linearization: dx_{k+1} = A_k dx_k + B_k du_k from dx_0 = 0.
+void lin_rollout_into(const bp::object &A_obj, const bp::object &B_obj,
+                      const bp::object &du_obj, const bp::object &dx_obj)
+{
+  const Py_ssize_t N = bp::len(B_obj);
+  if (N < 1)
+    raise(PyExc_ValueError, "lin_rollout_into needs at least one sample");
+  const Py_ssize_t nx = bp::len(B_obj[0]), nv = bp::len(B_obj[0][0]);
+  const Array A(A_obj, "A", {N, nx, nx}, false), B(B_obj, "B", {N, nx, nv}, false);
+  const Array du(du_obj, "du", {N, nv}, false), dx(dx_obj, "dx", {N, nx}, true);
+  NoGil no_gil;
+  using Map = Eigen::Map<const RowMat>;
+  Vec x = Vec::Zero(nx), xn(nx);
+  for (Py_ssize_t k = 0; k < N; ++k)
+  {
+    xn.noalias() = Map(A.data() + k * nx * nx, nx, nx) * x;
+    xn.noalias() += Map(B.data() + k * nx * nv, nx, nv) * Eigen::Map<const Vec>(du.data() + k * nv, nv);
+    x.swap(xn);
+    Eigen::Map<Vec>(dx.data() + k * nx, nx) = x;
+  }
+}
+void box_lq_into(const bp::object &Acl_obj, const bp::object &BP_obj, const bp::object &Kf_obj,
+                 const bp::object &Pinv_obj, const bp::object &RS_obj,
+                 const bp::object &CQC_obj, const bp::object &su_obj, const bp::object &qx_obj,
+                 const bp::object &masks_obj, long rate, long start,
+                 const bp::object &work_obj, const bp::object &out_obj)
+{
+  const Py_ssize_t N = bp::len(BP_obj);
+  if (N < 1)
+    raise(PyExc_ValueError, "box_lq_into needs at least one sample");
+  const Py_ssize_t nx = bp::len(BP_obj[0]), nv = bp::len(BP_obj[0][0]);
+  const Py_ssize_t nr = rate ? nv : 0, n = nx + nr, m = nv;
+  const Array Acl(Acl_obj, "Acl", {N, nx, nx}, false), BP(BP_obj, "BP", {N, nx, nv}, false);
+  const Array Kf(Kf_obj, "Kf", {N, nv, nx}, false), Pinv(Pinv_obj, "Pinv", {nv, nv}, false);
+  const Array RSa(RS_obj, "RS", {nv, nv}, false), CQC(CQC_obj, "CQC", {N + 1, nx, nx}, false);
+  const Array su(su_obj, "su", {N, nv}, false), qx(qx_obj, "qx", {N, nx}, false);
+  const Array masks(masks_obj, "masks", {3, N, nv}, false);
+  const Array work(work_obj, "work", {N * (m * n + m + n * n + n)}, true);
+  if (start < 0 || start >= N)
+    raise(PyExc_ValueError, "box_lq_into: start must be in 0 .. N-1");
+  const Array out(out_obj, "out", {4, N, nx > nv ? nx : nv}, true);
+  const Py_ssize_t wo = nx > nv ? nx : nv; // the row stride of out
+  struct Rows
+  {
+    double *base;
+    Py_ssize_t stride;
+    double *data() const { return base; }
+  };
+  const Rows fr{masks.data(), nv}, ch{masks.data() + N * nv, nv}, f{masks.data() + 2 * N * nv, nv};
+  double *const dx_out = out.data(), *const a_out = out.data() + N * wo,
+               *const du_out = out.data() + 2 * N * wo, *const g_out = out.data() + 3 * N * wo;
+  bool ok = true;
+  {
+    NoGil no_gil;
+    using Map = Eigen::Map<const RowMat>;
+    using VMap = Eigen::Map<const Vec>;
+    const Map Pi(Pinv.data(), nv, nv), RS(RSa.data(), nv, nv);
+    const Mat Rt = Pi.transpose() * RS * Pi; // the cost of a in du = Pinv a
+    // the recursion's gains and cost-to-go of every stage, kept in `work` between calls:
+    // stages after `start` are taken from there (the caller's masks are unchanged there)
+    double *const Kr = work.data(), *const kr = Kr + N * m * n, *const Ps = kr + N * m,
+                  *const ps = Ps + N * n * n;
+    Mat P(n, n), PA(n, n), PB(n, m), Qxx(n, n), Qwx(m, n), Qww(m, m), Ak(n, n), Bk(n, m),
+      KRt(nx, nv), T(n, n);
+    Vec p(n), pc(n), qw(m), ck(n), hx(n), hw(m), t(nv);
+    Eigen::LLT<Mat> llt(m);
+    // terminal: 1/2 dx_N^T CQC_N dx_N + qx_{N-1}^T dx_N
+    if (start == N - 1)
+    {
+      P.setZero();
+      p.setZero();
+      P.topLeftCorner(nx, nx) = Map(CQC.data() + N * nx * nx, nx, nx);
+      p.head(nx) = VMap(qx.data() + (N - 1) * nx, nx);
+    }
+    else
+    {
+      P = Map(Ps + (start + 1) * n * n, n, n);
+      p = VMap(ps + (start + 1) * n, n);
+    }
+    Ak.setZero();
+    Vec ga(nv), gx(nx);
+    for (Py_ssize_t k = start; k >= 0 && ok; --k)
+    {
+      const Map Acl_k(Acl.data() + k * nx * nx, nx, nx), BP_k(BP.data() + k * nx * nv, nx, nv);
+      const Map Kf_k(Kf.data() + k * nv * nx, nv, nx);
+      const VMap free_k(fr.data() + k * nv, nv), chain_k(ch.data() + k * nv, nv),
+        f_k(f.data() + k * nv, nv), su_k(su.data() + k * nv, nv);
+      // top-right of the stage cost in the (x, w) variables: du = -Pinv Kf dx + Pinv a,
+      // a = D_free w + D_chain a_prev + f. Cost in (dx, a): 1/2 dx^T Kf^T Rt Kf dx
+      // - dx^T Kf^T Rt a + 1/2 a^T Rt a + (Pinv^T su)^T (a - Kf dx).
+      KRt.noalias() = Kf_k.transpose() * Rt;           // (nx, nv)
+      t.noalias() = Pi.transpose() * su_k;             // d/da of su^T du
+      // dynamics: dx' = Acl dx + BP (D_free w + D_chain a_prev + f), a_prev' = a
+      Ak.topLeftCorner(nx, nx) = Acl_k;
+      for (Py_ssize_t j = 0; j < nr; ++j)
+        Ak.block(0, nx, nx, nr).col(j) = BP_k.col(j) * chain_k[j];
+      if (nr)
+        Ak.bottomRightCorner(nr, nr).diagonal() = chain_k;
+      Bk.setZero();
+      for (Py_ssize_t j = 0; j < nv; ++j)
+        Bk.block(0, j, nx, 1) = BP_k.col(j) * free_k[j];
+      if (nr)
+        Bk.bottomRows(nr).diagonal() = free_k;
+      ck.head(nx).noalias() = BP_k * f_k;
+      if (nr)
+        ck.tail(nr) = f_k;
+      // the Q-function: stage cost plus the cost-to-go of x' = A x + B w + c
+      PA.noalias() = P * Ak;
+      PB.noalias() = P * Bk;
+      pc = p;
+      pc.noalias() += P * ck;
+      Qxx.noalias() = Ak.transpose() * PA;
+      Qwx.noalias() = Bk.transpose() * PA;
+      Qww.noalias() = Bk.transpose() * PB;
+      hx.noalias() = Ak.transpose() * pc;
+      qw.noalias() = Bk.transpose() * pc;
+      // stage cost terms. a = S_w w + S_x x + f with S_w = D_free, S_x = [0 D_chain].
+      // d2/dx2: Kf^T Rt Kf (dx block), cross terms with a_prev via D_chain, etc.
+      Qxx.topLeftCorner(nx, nx).noalias() += KRt * Kf_k;
+      if (k)
+        Qxx.topLeftCorner(nx, nx) += Map(CQC.data() + k * nx * nx, nx, nx);
+      // a-linear part: Rt f + t - Kf... : grad_a = Rt a - KRt^T dx + t
+      ga.noalias() = Rt * f_k;                         // at x = 0, w = 0
+      ga += t;
+      gx.noalias() = -(KRt * f_k);                     // d/d dx at a = f
+      gx.noalias() -= Kf_k.transpose() * t;
+      hx.head(nx) += gx;
+      if (k)
+        hx.head(nx) += VMap(qx.data() + (k - 1) * nx, nx);
+      for (Py_ssize_t i = 0; i < nv; ++i)
+      {
+        for (Py_ssize_t j = 0; j < nv; ++j)
+        {
+          const double r = Rt(i, j);
+          Qww(i, j) += free_k[i] * r * free_k[j];
+          if (nr)
+            Qxx(nx + i, nx + j) += chain_k[i] * r * chain_k[j];
+          if (nr)
+            Qwx(i, nx + j) += free_k[i] * r * chain_k[j];
+        }
+        Qww(i, i) += 1.0 - free_k[i];
+        qw[i] += free_k[i] * ga[i];
+        if (nr)
+          hx[nx + i] += chain_k[i] * ga[i];
+        for (Py_ssize_t c = 0; c < nx; ++c)
+        {
+          Qwx(i, c) -= free_k[i] * KRt(c, i);
+          if (nr)
+            Qxx(nx + i, c) -= chain_k[i] * KRt(c, i), Qxx(c, nx + i) -= chain_k[i] * KRt(c, i);
+        }
+      }
+      llt.compute(Qww);
+      if (llt.info() != Eigen::Success)
+      {
+        ok = false;
+        break;
+      }
+      Eigen::Map<RowMat> K_k(Kr + k * m * n, m, n);
+      Eigen::Map<Vec> k_k(kr + k * m, m);
+      K_k = -Qwx;
+      llt.solveInPlace(K_k);
+      k_k = -qw;
+      llt.solveInPlace(k_k);
+      P = Qxx;
+      P.noalias() += Qwx.transpose() * K_k;
+      T = P.transpose();
+      P = 0.5 * (P + T);
+      p = hx;
+      p.noalias() += Qwx.transpose() * k_k;
+      Eigen::Map<RowMat>(Ps + k * n * n, n, n) = P;
+      Eigen::Map<Vec>(ps + k * n, n) = p;
+    }
+    if (ok)
+    {
+      Vec x = Vec::Zero(n), w(m), ak(nv), lam(nx), y(nv), dxn(nx);
+      for (Py_ssize_t k = 0; k < N; ++k)
+      {
+        const Map Acl_k(Acl.data() + k * nx * nx, nx, nx), BP_k(BP.data() + k * nx * nv, nx, nv);
+        const Map Kf_k(Kf.data() + k * nv * nx, nv, nx);
+        const VMap free_k(fr.data() + k * nv, nv), chain_k(ch.data() + k * nv, nv),
+          f_k(f.data() + k * nv, nv), su_k(su.data() + k * nv, nv);
+        w = Eigen::Map<const Vec>(kr + k * m, m);
+        w.noalias() += Eigen::Map<const RowMat>(Kr + k * m * n, m, n) * x;
+        ak = f_k + free_k.cwiseProduct(w);
+        if (nr)
+          ak += chain_k.cwiseProduct(x.tail(nr));
+        Eigen::Map<Vec> du_k(du_out + k * wo, nv);
+        t = ak;
+        t.noalias() -= Kf_k * x.head(nx);
+        du_k.noalias() = Pi * t;
+        dxn.noalias() = Acl_k * x.head(nx);
+        dxn.noalias() += BP_k * ak;
+        x.head(nx) = dxn;
+        if (nr)
+          x.tail(nr) = ak;
+        Eigen::Map<Vec>(dx_out + k * wo, nx) = dxn;
+        Eigen::Map<Vec>(a_out + k * wo, nv) = ak;
+        // lam_{k+1} = d V_{k+1} / d dx_{k+1}
+        if (k + 1 < N)
+        {
+          lam = Eigen::Map<const Vec>(ps + (k + 1) * n, nx);
+          lam.noalias() += Eigen::Map<const RowMat>(Ps + (k + 1) * n * n, n, n).topRows(nx) * x;
+        }
+        else
+        {
+          lam = VMap(qx.data() + (N - 1) * nx, nx);
+          lam.noalias() += Map(CQC.data() + N * nx * nx, nx, nx) * dxn;
+        }
+        y = su_k;
+        y.noalias() += RS * du_k;
+        Eigen::Map<Vec> g_k(g_out + k * wo, nv);
+        g_k.noalias() = Pi.transpose() * y;
+        g_k.noalias() += BP_k.transpose() * lam;
+      }
+    }
+  }
+  if (!ok)
+    raise(PyExc_ArithmeticError, "box_lq_into: a Qww is not positive definite");
+}
+
 BOOST_PYTHON_MODULE(_linearize)
 {
   bp::def("step_jacobians_into", &step_jacobians_into,
@@ -353,4 +591,10 @@ BOOST_PYTHON_MODULE(_linearize)
   bp::def("lq_into", &lq_into,
           (bp::arg("A"), "B", "c", "H", "h", "H_N", "h_N", "x", "w"),
           "The time-varying affine LQ problem's minimiser into x, w.");
+  bp::def("box_lq_into", &box_lq_into,
+          (bp::arg("Acl"), "BP", "Kf", "Pinv", "RS", "CQC", "su", "qx", "masks", "rate",
+           "start", "work", "out"),
+          "One active-set step of the constrained update: x, a, du and the gradient in a.");
+  bp::def("lin_rollout_into", &lin_rollout_into, (bp::arg("A"), "B", "du", "dx"),
+          "The linearization's states dx_1..dx_N driven by du.");
 }

@@ -128,3 +128,50 @@ def lq(A: np.ndarray, B: np.ndarray, c: np.ndarray, H: np.ndarray, h: np.ndarray
     except ArithmeticError as exc:
         raise np.linalg.LinAlgError(str(exc)) from exc
     return x, w
+
+
+def box_lq(A_cl: np.ndarray, BP: np.ndarray, K: np.ndarray, Pinv: np.ndarray,
+           RS: np.ndarray, CQC: np.ndarray, su: np.ndarray, qx: np.ndarray,
+           free: np.ndarray, chain: np.ndarray, f: np.ndarray, rate: bool,
+           work: np.ndarray | None = None, start: int | None = None
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One step of the constrained update's active-set method, compiled
+    (`active_set.ActiveSet.equality_qp_python` and `gradient` are the reference):
+    (dx_1..dx_N (N, nx), a (N, nv), du (N, nv), g = d cost / d a (N, nv)) of the QP with
+    the inputs a_kj = free_kj w_kj + chain_kj a_{k-1,j} + f_kj. A_cl (N, nx, nx), BP
+    (N, nx, nv), K (N, nv, nx) with K_0 = 0, Pinv, RS (nv, nv), CQC (N+1, nx, nx), su
+    (N, nv), qx (N, nx), free, chain, f (N, nv); rate: x_k carries a_{k-1}. work: the
+    recursion's store, `box_lq_work(N, nx, nv, rate)`, kept between calls; start: with
+    `work` from the last call, recompute only stages 0..start (every input of this call
+    equal to the last call's after it); None: all. Raises numpy.linalg.LinAlgError if a
+    Qww is not positive definite, BuildError if the module is unavailable."""
+    module = _load()
+    N, nx, nv = np.shape(BP)
+    out = np.empty((4, N, max(nx, nv)))
+    masks = np.stack([free, chain, f]).astype(np.float64)
+    work = box_lq_work(N, nx, nv, rate) if work is None else work
+    try:
+        module.box_lq_into(*(_array(v) for v in (A_cl, BP, K, Pinv, RS, CQC, su, qx)),
+                           masks, int(bool(rate)), N - 1 if start is None else int(start),
+                           work, out)
+    except ArithmeticError as exc:
+        raise np.linalg.LinAlgError(str(exc)) from exc
+    return out[0, :, :nx], out[1, :, :nv], out[2, :, :nv], out[3, :, :nv]
+
+
+def box_lq_work(N: int, nx: int, nv: int, rate: bool) -> np.ndarray:
+    """The store `box_lq` keeps its recursion in: N (m n + m + n n + n) floats, n = nx
+    (+ nv with a rate bound), m = nv."""
+    n, m = nx + (nv if rate else 0), nv
+    return np.zeros(N * (m * n + m + n * n + n))
+
+
+def lin_rollout(A: np.ndarray, B: np.ndarray, du: np.ndarray) -> np.ndarray:
+    """`constrained_qp.rollout_python` compiled: dx_1..dx_N, shape (N, nx), of
+    dx_{k+1} = A_k dx_k + B_k du_k from dx_0 = 0; A (N, nx, nx), B (N, nx, nv), du
+    (N, nv). Raises BuildError if the module is unavailable."""
+    module = _load()
+    N, nx, _ = np.shape(B)
+    dx = np.empty((N, nx))
+    module.lin_rollout_into(_array(A), _array(B), _array(du), dx)
+    return dx
