@@ -47,7 +47,7 @@ def problem():  # type: ignore[no-untyped-def]
                                   cq.Bounds(effort=np.full(nv, 1e9)))
     st0 = cq.structure(lin, update.Q, update.R, update.S, free.bounds,
                        free.feedback_jacobian(lin, trial), free.P_in)
-    peak = np.abs(free.command(trial) + (st0.G @ cq.stack(du0, cq.rollout(lin, du0)))
+    peak = np.abs(free.command(trial) + st0.rows(cq.stack(du0, cq.rollout(lin, du0)))
                   .reshape(N, nv)).max(0)
     effort = np.array(update.bounds.effort, float)
     effort[[1, 3]] = 0.7 * peak[[1, 3]]

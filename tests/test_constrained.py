@@ -400,3 +400,19 @@ def test_a_feedforward_rate_bound_holds_for_the_commanded_feedforward_itself() -
     # without it the applied input meets the bound and the feedforward need not
     free = ConstrainedNormOptimal(learner, Q, R, None, cq.Bounds(rate=rate))
     assert (np.abs(np.diff(trial.u_ff + free.delta(trial), axis=0)) / DT > rate * 1.01).any()
+
+
+def test_the_rows_without_the_matrix_are_the_matrixs_rows() -> None:
+    """Structure.rows (the active-set path, which never builds the sparse matrices) is
+    G z of the matrix the interior-point solver gets, for effort, rate and feedforward
+    rate rows."""
+    learner, trial = case()
+    b = tight_bounds(learner, trial)
+    bounds = cq.Bounds(effort=b.effort, rate=b.rate, feedforward_rate=True)
+    update = ConstrainedNormOptimal(learner, Q, R, None, bounds)
+    lin = Linearizer(learner)(trial)
+    st = update._structure(lin, trial)
+    assert "m" not in st._built  # not built until asked for
+    z = np.random.default_rng(1).normal(size=st.N * st.ns)
+    assert st.n_rows == st.G.shape[0] == 3 * st.N * st.nv - 2 * st.nv
+    np.testing.assert_allclose(st.rows(z), st.G @ z, rtol=0, atol=1e-12)

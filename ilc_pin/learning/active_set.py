@@ -144,7 +144,7 @@ class ActiveSet:
 
     def applied(self, z: np.ndarray) -> np.ndarray:
         """G z: the rows' values (a and its differences) of z."""
-        return self.st.G @ z
+        return self.st.rows(z)
 
     def violated(self, g: np.ndarray, vec: cq.Vectors, W: np.ndarray) -> np.ndarray:
         """W plus the rows outside [l, h] by more than tol (at the side they leave)."""

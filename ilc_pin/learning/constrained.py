@@ -154,7 +154,7 @@ class ConstrainedNormOptimal(NormOptimal):
         are moved for the next pass (so that the linear prediction plus this error is
         within them); None if the model's trial is within every such bound (or diverges:
         nothing to compare), or there is no model (`use_model`)."""
-        if self.model is None or not st.G.shape[0]:
+        if self.model is None or not st.n_rows:
             return None
         pred = self.model.run(0, trial.u_ff + du)
         if pred.diverged:
@@ -173,7 +173,7 @@ class ConstrainedNormOptimal(NormOptimal):
         if st.ff_rate_rows:  # the feedforward is what is commanded: no model error
             out.append(np.zeros((st.N - 1, st.nv)))
         g_model = np.concatenate([x.ravel() for x in out])
-        return g_model - st.G @ cq.stack(du, cq.rollout(lin, du))
+        return g_model - st.rows(cq.stack(du, cq.rollout(lin, du)))
 
     def unconstrained(self, trial: Trial, lin: Linearization | None = None) -> np.ndarray:
         """The unconstrained norm-optimal du (`NormOptimal` without its projection onto
@@ -228,7 +228,7 @@ class ConstrainedNormOptimal(NormOptimal):
 
     def within(self, st: cq.Structure, vec: cq.Vectors, z: np.ndarray) -> bool:
         """Whether z meets every bound of the QP (to FEASIBILITY_TOL)."""
-        g = st.G @ z
+        g = st.rows(z)
         return bool(np.all(g <= vec.h + FEASIBILITY_TOL) and np.all(g >= vec.l - FEASIBILITY_TOL)
                     and np.all(z <= vec.x_ub + FEASIBILITY_TOL)
                     and np.all(z >= vec.x_lb - FEASIBILITY_TOL))

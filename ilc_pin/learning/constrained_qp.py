@@ -20,7 +20,7 @@ the variables themselves.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -49,21 +49,63 @@ class Bounds:
 @dataclass(frozen=True)
 class Structure:
     """The trial-independent QP: P (full, symmetric), the dynamics Aeq z = 0 and the
-    inequality rows G = [effort rows; rate rows], sparse CSC, n = N (nv + nx) variables."""
+    inequality rows G = [effort rows; rate rows; feedforward rate rows], sparse CSC,
+    n = N (nv + nx) variables. The matrices are built when first asked for (only the
+    interior-point solver needs them); `rows` gives G z without them."""
 
-    P: sp.csc_matrix
-    Aeq: sp.csc_matrix
-    G: sp.csc_matrix
     N: int
     nv: int
     nx: int
     effort_rows: int
     rate_rows: int
-    ff_rate_rows: int = 0
+    ff_rate_rows: int
+    #: what the matrices are built from: (lin, Q, R, S, K_x, P_in)
+    parts: tuple = field(repr=False, compare=False)
+    _built: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def ns(self) -> int:
         return self.nv + self.nx
+
+    @property
+    def n_rows(self) -> int:
+        """The number of inequality rows of G."""
+        return self.effort_rows + self.rate_rows + self.ff_rate_rows
+
+    @property
+    def P(self) -> sp.csc_matrix:
+        return self._matrices()[0]
+
+    @property
+    def Aeq(self) -> sp.csc_matrix:
+        return self._matrices()[1]
+
+    @property
+    def G(self) -> sp.csc_matrix:
+        return self._matrices()[2]
+
+    def _matrices(self) -> tuple[sp.csc_matrix, sp.csc_matrix, sp.csc_matrix]:
+        if "m" not in self._built:
+            self._built["m"] = _matrices(self)
+        return self._built["m"]
+
+    def rows(self, z: np.ndarray) -> np.ndarray:
+        """G z, shape (n_rows,): the applied input's change a_k = P du_k + K_k dx_k
+        (effort rows), its differences (rate rows) and those of P du_k (feedforward rate
+        rows), from z without the matrix."""
+        _, _, _, _, K_x, P_in = self.parts
+        w = z.reshape(self.N, self.ns)
+        du, dx = w[:, :self.nv], w[:, self.nv:]
+        a = du @ P_in.T
+        a[1:] += np.einsum("kij,kj->ki", K_x[1:], dx[:-1])
+        out = []
+        if self.effort_rows:
+            out.append(a.ravel())
+        if self.rate_rows:
+            out.append(np.diff(a, axis=0).ravel())
+        if self.ff_rate_rows:
+            out.append(np.diff(du @ P_in.T, axis=0).ravel())
+        return np.concatenate(out) if out else np.zeros(0)
 
 
 @dataclass(frozen=True)
@@ -104,6 +146,17 @@ class _Coo:
 def structure(lin: Linearization, Q: np.ndarray, R: np.ndarray, S: np.ndarray,
               bounds: Bounds, K_x: np.ndarray, P_in: np.ndarray) -> Structure:
     """K_x: d u_fb / dx_k for k = 0..N-1, shape (N, nv, nx); P_in: input gain (nv, nv)."""
+    N, nx, nv = lin.B.shape
+    rate = bounds.rate is not None
+    ff = rate and bounds.feedforward_rate
+    return Structure(N, nv, nx, N * nv if bounds.effort is not None else 0,
+                     (N - 1) * nv if rate else 0, (N - 1) * nv if ff else 0,
+                     (lin, Q, R, S, K_x, P_in))
+
+
+def _matrices(st: Structure) -> tuple[sp.csc_matrix, sp.csc_matrix, sp.csc_matrix]:
+    """(P, Aeq, G) of `Structure`."""
+    lin, Q, R, S, K_x, P_in = st.parts
     A, B, C = lin.A, lin.B, lin.C
     N, nx, nv = B.shape
     ns, k = nv + nx, np.arange(N)
@@ -121,21 +174,17 @@ def structure(lin: Linearization, Q: np.ndarray, R: np.ndarray, S: np.ndarray,
     U.add(k[1:] * nv, dx[:-1], K_x[1:])
     Um = U.matrix((N * nv, n))
     rows = []
-    if bounds.effort is not None:
+    if st.effort_rows:
         rows.append(Um)
-    if bounds.rate is not None:
+    if st.rate_rows:
         rows.append((Um[nv:] - Um[:-nv]).tocsc())
-    ff = bounds.rate is not None and bounds.feedforward_rate
-    if ff:
+    if st.ff_rate_rows:
         F = _Coo()
         F.add(k * nv, du, np.broadcast_to(P_in, (N, nv, nv)))
         Fm = F.matrix((N * nv, n))
         rows.append((Fm[nv:] - Fm[:-nv]).tocsc())
     G = sp.vstack(rows, format="csc") if rows else sp.csc_matrix((0, n))
-    return Structure(P.matrix((n, n)), eq.matrix((N * nx, n)), G, N, nv, nx,
-                     N * nv if bounds.effort is not None else 0,
-                     (N - 1) * nv if bounds.rate is not None else 0,
-                     (N - 1) * nv if ff else 0)
+    return P.matrix((n, n)), eq.matrix((N * nx, n)), G
 
 
 def vectors(st: Structure, Q: np.ndarray, S: np.ndarray, C: np.ndarray, e: np.ndarray,
