@@ -268,7 +268,7 @@ def _constrained(u: NormOptimalCfg, path: str, learner: LearnerModel, Q: np.ndar
     """Constrained norm-optimal ILC (learning/constrained.py), its bounds checked against
     the reference (joint-space outputs)."""
     from ilc_pin.learning.constrained import ConstrainedNormOptimal
-    from ilc_pin.learning.constraints import build_bounds, check_reference
+    from ilc_pin.learning.constraints import added_torque, build_bounds, check_reference
 
     where = f"{path}.constraints"
     if robot is None:
@@ -278,10 +278,12 @@ def _constrained(u: NormOptimalCfg, path: str, learner: LearnerModel, Q: np.ndar
         raise ConfigError(f"'{path}.solver': constraints solve a sparse QP; use solver: riccati "
                           f"(the unconstrained part), not {u.solver}")
     bounds = build_bounds(u.constraints, where, robot, learner.nv)  # type: ignore[arg-type]
+    added = added_torque(u.constraints, learner, robot)  # type: ignore[arg-type]
     if reference is not None and isinstance(learner.output, (JointOutput, AngleOutput)):
-        check_reference(bounds, where, learner, reference, robot.joint_names)
+        check_reference(bounds, where, learner, reference, robot.joint_names, added)
     update = ConstrainedNormOptimal(learner, Q, R, S, bounds)
     update.model_passes = u.constraints.model_passes  # type: ignore[union-attr]
+    update.added = added
     return update
 
 

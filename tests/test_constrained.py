@@ -308,6 +308,47 @@ def test_the_safety_gate_finds_nothing_to_clip_in_a_constrained_command(tmp_path
     assert [v.kind for v in gate.check(u_free, last, last.u_ff)] == ["effort", "effort"]
 
 
+def test_the_urdf_effort_bound_on_a_robot_that_adds_gravity_is_the_gates_joint_torque(
+        tmp_path) -> None:
+    """Example 1B with gravity in the plane, which the robot adds itself (the learner's
+    model has none): `effort: urdf` (x 0.11 = 110 N m) bounds input plus gravity, the
+    joint torque the safety gate checks against the same 110 N m, so the gate finds nothing
+    in the trials or the next command (with model passes: the gravity of the rows is the
+    trial's, the gate's that of the predicted motion, 5e-6 N m apart here); a bound on the
+    input alone (`effort: 110`) leaves joint 1's torque at 121 N m, which the gate
+    refuses."""
+    import pinocchio as pin
+
+    from ilc_pin.session.safety import SafetyGate
+
+    def run(constraints: dict, name: str):
+        data = ex1b(constraints, linearize="last_trial")
+        data["robot"]["gravity"] = [0.0, -9.81, 0.0]
+        data["channel"] = {"type": "torque", "robot_compensates": ["gravity"]}
+        data["stop"] = {"tolerance": 1e-12, "max_iterations": 5}
+        data["safety"] = {"effort_max": 110.0, "max_delta": 1e6}
+        cfg = config(data, NOILC)
+        experiment = build_experiment(cfg)
+        experiment.loop.run(tmp_path / name, cfg.resolved())
+        trials = load_run(tmp_path / name).trials
+        model = experiment.robot.model
+        data_ = model.createData()
+        joint = [t.u + np.array([pin.computeGeneralizedGravity(model, data_, q)
+                                 for q in t.q[:-1]]) for t in trials]
+        u_next = experiment.loop.next_input([trials[-1]])[1]
+        return SafetyGate(experiment), u_next, trials[-1], joint
+
+    gate, u_next, last, joint = run({"effort": "urdf", "effort_factor": 0.11,
+                                     "model_passes": 2}, "joint")
+    assert gate.check(u_next, last, last.u_ff) == []
+    assert gate.gate(u_next, last, last.u_ff, clip=True)[1].clipped == []
+    assert all(np.abs(j).max() <= 110.0 + 1e-6 for j in joint[1:])
+    assert np.abs(joint[-1][:, 0]).max() > 110.0 - 1e-3  # the bound is active
+    gate, u_in, last, joint = run({"effort": 110.0}, "input")
+    assert np.abs(last.u).max() <= 110.0 and np.abs(joint[-1]).max() > 120.0
+    assert [v.kind for v in gate.check(u_in, last, last.u_ff)] == ["effort"]
+
+
 def test_the_shipped_constrained_config_converges_within_its_effort_bounds(tmp_path) -> None:
     from pathlib import Path
 

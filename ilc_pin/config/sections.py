@@ -527,8 +527,10 @@ class RedundancyCfg(Strict):
 class ConstraintsCfg(Strict):
     """Bounds on the next trial for constrained norm-optimal ILC (learning/constrained.py),
     as the update's linear model predicts it. effort: |applied input| [N m], `urdf` (the
-    URDF effort limits times effort_factor, default) or a number or one per joint, or null
-    (no bound); rate: |rate of the applied input| [N m/s] (number or per joint; a Franka's
+    URDF effort limits times effort_factor, default: where the robot adds its own gravity
+    torque to the input, `channel.robot_compensates: [gravity]`, on the joint's torque,
+    input plus that gravity along the trial, which the safety gate checks against the
+    same limits) or a number or one per joint (on the input alone), or null (no bound); rate: |rate of the applied input| [N m/s] (number or per joint; a Franka's
     FCI rejects above 1000); position_margin [rad]: bound the joint positions to the URDF
     limits shrunk by it (null: no bound); velocity_factor: bound |joint velocity| to the
     URDF velocity limits times it (null: no bound); model_passes: after the QP, run the

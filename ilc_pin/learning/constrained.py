@@ -22,6 +22,7 @@ error (its rows less the linear prediction's) and the QP solved again.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 
 import numpy as np
 
@@ -115,6 +116,9 @@ class ConstrainedNormOptimal(NormOptimal):
         self.model: TrialRunner | None = None
         #: model checks after the QP (`ConstraintsCfg.model_passes`)
         self.model_passes = 0
+        #: q (K, nv) -> the torque the robot adds to the input (its gravity), (K, nv): the
+        #: effort bound is then on input plus it (`constraints.added_torque`); None: input
+        self.added: Callable[[np.ndarray], np.ndarray] | None = None
         super().__init__(learner, Q, R, S, "riccati", along)
         self.P_in = np.eye(learner.nv) if learner.input_gain is None else learner.input_gain
 
@@ -162,8 +166,12 @@ class ConstrainedNormOptimal(NormOptimal):
         b, c = self.qp_bounds, self.command(trial)
         out, over = [], False
         if b.effort is not None:
-            out.append(pred.u - c)
-            over |= bool(np.any(np.abs(pred.u) > self.bounds.effort))
+            joint, change = pred.u, pred.u - c
+            if self.added is not None:  # the rows' frame holds the trial's added torque
+                g_pred, g_trial = self.added(pred.q[:-1]), self.added(trial.q[:-1])
+                joint, change = pred.u + g_pred, change + (g_pred - g_trial)
+            out.append(change)
+            over |= bool(np.any(np.abs(joint) > self.bounds.effort))
         if b.rate is not None:
             out.append(np.diff(pred.u - c, axis=0))
             over |= bool(np.any(np.abs(np.diff(pred.u, axis=0)) / self.learner.dt
@@ -246,9 +254,11 @@ class ConstrainedNormOptimal(NormOptimal):
         return st
 
     def _vectors(self, st: cq.Structure, lin: Linearization, trial: Trial) -> cq.Vectors:
+        added = None if self.added is None or self.bounds.effort is None else self.added(
+            trial.q[:-1])
         return cq.vectors(st, self.Q, self.S, lin.C, trial.e[1:], trial.u_ff,
                           self.command(trial), trial.q, trial.v, self.qp_bounds,
-                          self.learner.dt, trial.u_ff @ self.P_in.T)
+                          self.learner.dt, trial.u_ff @ self.P_in.T, added)
 
     def command(self, trial: Trial) -> np.ndarray:
         """c_k = P u_ff_k + u_fb_k, the trial's input before saturation, shape (N, nv)."""

@@ -189,18 +189,21 @@ def _matrices(st: Structure) -> tuple[sp.csc_matrix, sp.csc_matrix, sp.csc_matri
 
 def vectors(st: Structure, Q: np.ndarray, S: np.ndarray, C: np.ndarray, e: np.ndarray,
             u_ff: np.ndarray, command: np.ndarray, q: np.ndarray, v: np.ndarray,
-            bounds: Bounds, dt: float, feedforward: np.ndarray | None = None) -> Vectors:
+            bounds: Bounds, dt: float, feedforward: np.ndarray | None = None,
+            added: np.ndarray | None = None) -> Vectors:
     """e: e_1..e_N, (N, 2m); u_ff: (N, nv); command: c_k, (N, nv); q, v: the trial's
     joint positions and velocities x_0..x_N, (N+1, nv) each; feedforward: P u_ff_k,
-    (N, nv) (needed with `feedforward_rate`)."""
+    (N, nv) (needed with `feedforward_rate`); added: a torque the robot adds to the input
+    (its gravity along the trial), (N, nv): the effort rows then bound c + a + added."""
     N, nv = st.N, st.nv
     c = np.empty((N, st.ns))
     c[:, :nv] = u_ff @ S.T
     c[:, nv:] = -np.einsum("kji,kj->ki", C[1:], e @ Q.T)
     lo, hi = [], []
     if bounds.effort is not None:
-        lo.append((-bounds.effort - command).ravel())
-        hi.append((bounds.effort - command).ravel())
+        total = command if added is None else command + added
+        lo.append((-bounds.effort - total).ravel())
+        hi.append((bounds.effort - total).ravel())
     if bounds.rate is not None:
         step, d = bounds.rate * dt, np.diff(command, axis=0)
         lo.append((-step - d).ravel())

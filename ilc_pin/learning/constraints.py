@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import logging
 
+from collections.abc import Callable
+
 import numpy as np
+import pinocchio as pin
 
 from ilc_pin.config.sections import ConstraintsCfg
 from ilc_pin.errors import ConfigError
@@ -59,12 +62,41 @@ def build_bounds(c: ConstraintsCfg, path: str, robot: Robot, nv: int) -> Bounds:
     return Bounds(effort, rate, q_min, q_max, v_max, c.feedforward_rate)
 
 
+def robot_adds_gravity(learner: LearnerModel, robot: Robot) -> bool:
+    """Whether the robot adds gravity to the input itself: the learner's model has none
+    and the URDF's model has (the condition under which the safety gate counts a joint's
+    torque as input plus gravity)."""
+    if learner.robot is None:
+        return False
+    return (not np.any(learner.robot.model.gravity.linear)
+            and bool(np.any(robot.model.gravity.linear)))
+
+
+def added_torque(c: ConstraintsCfg, learner: LearnerModel,
+                 robot: Robot) -> Callable[[np.ndarray], np.ndarray] | None:
+    """With `effort: urdf` on a robot that adds its own gravity (`robot_adds_gravity`):
+    q (K, nv) [rad] -> its gravity torque g(q_k) [N m], (K, nv), so that the effort bound
+    is on the joint's torque, input plus gravity; None otherwise (the bound is on the
+    input itself)."""
+    if c.effort != "urdf" or not robot_adds_gravity(learner, robot):
+        return None
+    model = robot.model.copy()
+    data = model.createData()
+
+    def gravity(q: np.ndarray) -> np.ndarray:
+        return np.array([pin.computeGeneralizedGravity(model, data, qk) for qk in q])
+
+    return gravity
+
+
 def check_reference(b: Bounds, path: str, learner: LearnerModel, r: np.ndarray,
-                    names: list[str]) -> list[str]:
+                    names: list[str],
+                    added: Callable[[np.ndarray], np.ndarray] | None = None) -> list[str]:
     """Check a joint-space reference r, shape (N+1, 2nv), against the bounds: ConfigError
     naming the field, the joint and the sample where its positions or velocities leave
     them; the notes (also logged as warnings) where the learner's inverse dynamics along
-    it, the input it needs (torque inputs only), leave the effort or rate bound."""
+    it, the input it needs (torque inputs only), leave the effort or rate bound; added: the
+    torque the robot adds (`added_torque`), counted in the effort bound's check."""
     nv, dt = learner.nv, learner.dt
     q, v = r[:, :nv], r[:, nv:2 * nv]
     hard = []
@@ -86,7 +118,8 @@ def check_reference(b: Bounds, path: str, learner: LearnerModel, r: np.ndarray,
         return notes
     a = np.diff(v, axis=0) / dt
     tau = np.array([robot.M(q[k]) @ a[k] + robot.n(q[k], v[k]) for k in range(len(a))])
-    for field, x, bound, unit in (("effort", tau, b.effort, "N m"),
+    joint = tau if added is None else tau + added(q[:-1])
+    for field, x, bound, unit in (("effort", joint, b.effort, "N m"),
                                   ("rate", np.diff(tau, axis=0) / dt, b.rate, "N m/s")):
         found = None if bound is None else _outside(x, -bound, bound)
         if found is not None:

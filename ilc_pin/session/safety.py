@@ -32,6 +32,7 @@ import pinocchio as pin
 
 from ilc_pin.experiment import Experiment
 from ilc_pin.model.gains import vector
+from ilc_pin.learning.constraints import robot_adds_gravity
 from ilc_pin.learning.prediction import model_runner
 from ilc_pin.trial import Trial
 
@@ -119,10 +120,7 @@ class SafetyGate:
         self.model = model_runner(learner, runner, cfg.stop.state_limit)
         self.full = robot  # with every term the real arm has (gravity), for efforts
         self._data = robot.model.createData()
-        g_model = (np.zeros(3) if self.kinematic else
-                   np.asarray(learner.robot.model.gravity.linear, float))
-        self.add_gravity = (not self.kinematic and not np.any(g_model)
-                            and np.any(robot.model.gravity.linear))
+        self.add_gravity = robot_adds_gravity(learner, robot)
 
     # ---- prediction --------------------------------------------------------------------
     def effort(self, trial: Trial) -> np.ndarray:
