@@ -60,14 +60,26 @@ class InputGate(SafetyGate):
 
 def experiment(case: str, constraints: dict[str, Any] | None,
                safety: dict[str, Any] | None = None,
-               linearize: str = "prediction"):  # type: ignore[no-untyped-def]
+               linearize: str = "prediction", rehearse: bool = True):  # type: ignore[no-untyped-def]
+    """The case's experiment with `constraints`; rehearse=False: without the constrained
+    update's rehearsal on the learner's prediction (to time what it costs)."""
     data = yaml.safe_load(CONFIGS[case].read_text())
     if constraints is not None:
         data["learning"]["updates"][0]["constraints"] = constraints
         data["learning"]["updates"][0]["linearize"] = linearize
     if safety is not None:
         data["safety"] = safety
-    return build_experiment(parse_config(data, CONFIGS[case].parent))
+    cfg = parse_config(data, CONFIGS[case].parent)
+    if rehearse:
+        return build_experiment(cfg)
+    from ilc_pin.learning.constrained import ConstrainedNormOptimal
+
+    plain = ConstrainedNormOptimal.rehearse
+    ConstrainedNormOptimal.rehearse = lambda self, trial: None  # type: ignore[method-assign]
+    try:
+        return build_experiment(cfg)
+    finally:
+        ConstrainedNormOptimal.rehearse = plain  # type: ignore[method-assign]
 
 
 def learn(ex, updates: int, gate: SafetyGate | None = None) -> tuple[list[Trial], list[float], str]:  # type: ignore[no-untyped-def]

@@ -11,7 +11,10 @@ runs `--updates` updates; on each of its trials the same update is also taken
 - by PIQP alone (`active_set = False`; its setup kept across updates, as the law does),
 - by the active-set method started cold (from the rows the unconstrained step violates),
 
-each a separate update object on the same frozen linearization. Reported per update: the
+each a separate update object on the same frozen linearization. Each update object has
+rehearsed one update on the learner's own prediction of trial 0 when it was built
+(`ConstrainedNormOptimal.rehearse`), so the warm column's first update starts from that
+active set; the build time with and without the rehearsal is printed. Reported per update: the
 time of each [s], the active-set method's Riccati steps (0: it gave up and PIQP solved
 it), the largest |du - du_PIQP| [N m], and one trial's time (the median of 3 runs of the
 case's plant) with the ratio update / trial.
@@ -62,13 +65,23 @@ def case(name: str, updates: int, warmup: int) -> None:
         constraints = {"effort": bound.tolist()}
     else:
         constraints = {"effort": None, "rate": (0.7 * rate_peak).tolist()}
-    main_ex, piqp_ex, cold_ex = (experiment(name, constraints) for _ in range(3))
+    start = time.perf_counter()
+    main_ex = experiment(name, constraints)
+    t_build = time.perf_counter() - start
+    start = time.perf_counter()
+    experiment(name, constraints, rehearse=False)
+    t_build_plain = time.perf_counter() - start
+    piqp_ex, cold_ex = (experiment(name, constraints) for _ in range(2))
     law, piqp, cold = (e.loop.phases[0].updates[0] for e in (main_ex, piqp_ex, cold_ex))
     piqp.active_set = False
     cold.warm_start = False
     t_trial = trial_time(main_ex)
     print(f"\n## case {name} (bounds learned from {warmup} unconstrained updates), "
           f"N = {main_ex.config.time.N}; one trial {t_trial:.3f} s")
+    print(f"building the experiment: {t_build:.3f} s with the rehearsal on the learner's "
+          f"prediction of trial 0 ({law.rehearsal} active-set steps; 0: PIQP), "
+          f"{t_build_plain:.3f} s without: the rehearsal costs "
+          f"{(t_build - t_build_plain) / t_trial:.1f} trials once, before trial 0")
     print("| update | active set, warm [s] | steps | active set, cold [s] | steps | "
           "PIQP [s] | max abs(du - du_PIQP) [N m] | warm / trial | PIQP / trial |")
     print("|---|---|---|---|---|---|---|---|---|")

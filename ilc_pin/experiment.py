@@ -580,15 +580,18 @@ def _freezer(cfg: Config, learner: LearnerModel, runner: TrialRunner, u_ff0: np.
         stored = None if cache is None else cache.get(key)  # type: ignore[arg-type]
         if stored is not None:
             update.freeze(*stored)
-            return
-        try:
-            update.freeze(update.linearize(predict(update, model_updates)))
-        except LinearizationError as exc:  # trial 0 runs; the loop stops at the update
-            log.warning("%s: %s", path, exc)
-            update.cannot_freeze(str(exc))
-            return
-        if cache is not None:
-            cache.put(key, update.frozen, update.gains)  # type: ignore[arg-type]
+        else:
+            try:
+                update.freeze(update.linearize(predict(update, model_updates)))
+            except LinearizationError as exc:  # trial 0 runs; the loop stops at the update
+                log.warning("%s: %s", path, exc)
+                update.cannot_freeze(str(exc))
+                return
+            if cache is not None:
+                cache.put(key, update.frozen, update.gains)  # type: ignore[arg-type]
+        rehearse = getattr(update, "rehearse", None)  # constrained: warm its first update
+        if rehearse is not None:
+            rehearse(first())
     return freeze
 
 

@@ -127,7 +127,7 @@ def test_the_active_set_method_finds_the_interior_point_solvers_minimiser() -> N
     for bounds in (cq.Bounds(effort=b.effort), cq.Bounds(rate=b.rate)):
         fast = ConstrainedNormOptimal(learner, Q, R, None, bounds)
         du = fast.delta(trial)
-        piqp = ConstrainedNormOptimal(learner, Q, R, None, bounds)
+        piqp = ConstrainedNormOptimal(learner, Q, R, None, bounds, eps=1e-12)  # a tight reference
         piqp.active_set = False
         ref = piqp.delta(trial)
         assert fast.steps[0] > 0 and piqp.steps == [0]  # each by its own method
@@ -457,3 +457,24 @@ def test_the_rows_without_the_matrix_are_the_matrixs_rows() -> None:
     z = np.random.default_rng(1).normal(size=st.N * st.ns)
     assert st.n_rows == st.G.shape[0] == 3 * st.N * st.nv - 2 * st.nv
     np.testing.assert_allclose(st.rows(z), st.G @ z, rtol=0, atol=1e-12)
+
+
+def test_the_first_update_starts_from_the_rehearsal_on_the_learners_prediction(
+        monkeypatch, tmp_path) -> None:
+    """Built with `linearize: prediction`, the constrained update rehearses one update on
+    the learner's prediction of trial 0 (here the exact model, so the prediction is trial
+    0): the first real update then takes one active-set step instead of the rehearsal's
+    18 and reaches the same minimiser; without the rehearsal it takes the 18 itself."""
+    cfg = config(ex1b({"effort": [20.0, 20.0]}), NOILC)
+    runs = {}
+    for name in ("rehearsed", "cold"):
+        if name == "cold":
+            monkeypatch.setattr(ConstrainedNormOptimal, "rehearse", lambda self, trial: None)
+        experiment = build_experiment(cfg)
+        update = experiment.loop.phases[0].updates[0]
+        trial0 = experiment.runner.run(0, experiment.loop.initial_u_ff())
+        runs[name] = (update.rehearsal, update.delta(trial0), list(update.steps))
+    rehearsal, du, steps = runs["rehearsed"]
+    assert rehearsal == 18 and steps == [1]
+    assert runs["cold"][0] is None and runs["cold"][2] == [18]
+    np.testing.assert_allclose(du, runs["cold"][1], rtol=0, atol=1e-9 * np.abs(du).max())

@@ -77,7 +77,11 @@ class PiqpSolver:
                           vec.h, vec.x_lb, vec.x_ub)
         self._fresh = True
 
-    def solve(self, vec: cq.Vectors) -> np.ndarray:
+    def solve(self, vec: cq.Vectors, max_iter: int | None = None) -> np.ndarray:
+        """The QP's minimiser z for the trial's vectors; max_iter: the iterations allowed
+        from now on (None: as set up)."""
+        if max_iter is not None:
+            self.solver.settings.max_iter = max_iter
         if not self._fresh:
             self.solver.update(c=vec.c, h_l=vec.l, h_u=vec.h, x_l=vec.x_lb, x_u=vec.x_ub)
         self._fresh = False
@@ -98,7 +102,7 @@ class ConstrainedNormOptimal(NormOptimal):
 
     def __init__(self, learner: LearnerModel, Q: np.ndarray, R: np.ndarray,
                  S: np.ndarray | None, bounds: cq.Bounds, along: Trial | None = None,
-                 eps: float = 1e-12) -> None:
+                 eps: float = 1e-10) -> None:
         self.bounds = bounds
         self.qp_bounds = backed_off(bounds)
         self.eps = eps
@@ -111,6 +115,9 @@ class ConstrainedNormOptimal(NormOptimal):
         self.warm_start = True
         #: per QP solved: the active-set method's Riccati steps (0: solved by PIQP)
         self.steps: list[int] = []
+        #: the steps of the rehearsal on the learner's prediction (`rehearse`), or None
+        self.rehearsal: int | None = None
+        self._rehearsing = False
         self._as: tuple[cq.Structure, ActiveSet] | None = None
         #: the learner's model's trial runner (`use_model`), None: no model check
         self.model: TrialRunner | None = None
@@ -121,6 +128,28 @@ class ConstrainedNormOptimal(NormOptimal):
         self.added: Callable[[np.ndarray], np.ndarray] | None = None
         super().__init__(learner, Q, R, S, "riccati", along)
         self.P_in = np.eye(learner.nv) if learner.input_gain is None else learner.input_gain
+
+    def rehearse(self, trial: Trial) -> None:
+        """One update along `trial`, the learner's own prediction of the first trial, taken
+        when the linearization is frozen (before trial 0); its step is dropped, what it
+        leaves is kept: the QP's structure, the active set (the first real update's warm
+        start) or, where the active-set method does not converge, the interior-point
+        solver's setup. A QP that cannot be solved here is left for the first real update
+        to report. `rehearsal`: the active-set steps it took (0: PIQP), or None."""
+        if self.frozen is None or self.unusable is not None:
+            return
+        self._rehearsing = True
+        try:
+            self.delta(trial)
+        except (SolverError, LinearizationError, np.linalg.LinAlgError) as exc:
+            log.info("constrained update: no rehearsal on the learner's prediction (%s); "
+                     "the first update starts cold", exc)
+            return
+        finally:
+            self._rehearsing = False
+        self.rehearsal = self.steps[-1] if self.steps else None
+        self.steps.clear()
+        self.qp_solves = 0
 
     def use_model(self, model: TrialRunner) -> None:
         """Check each step on `model`, the learner's model's trial runner
@@ -138,6 +167,8 @@ class ConstrainedNormOptimal(NormOptimal):
         if not self.within(st, vec, z0):
             du = self.solve_qp(lin, trial, st, vec, z0)
         vec0 = vec
+        if self._rehearsing:  # what the rehearsal leaves is the first QP's; no passes
+            return du
         for _ in range(self.model_passes if self.model is not None else 0):
             d = self.model_error(st, lin, trial, du)
             if d is None:
@@ -215,7 +246,9 @@ class ConstrainedNormOptimal(NormOptimal):
         if solver is None:
             solver = PiqpSolver(st, vec, self.eps, self.max_iter)
             self._qp = self._qp[:3] + (solver,)
-        return cq.split(st, solver.solve(vec))[0]
+        if self._rehearsing:  # the setup is what a rehearsal leaves PIQP (no warm start)
+            return np.zeros((st.N, st.nv))
+        return cq.split(st, solver.solve(vec, self.max_iter))[0]
 
     def _z0(self, lin: Linearization, trial: Trial) -> np.ndarray:
         du = self.unconstrained(trial, lin)
@@ -230,8 +263,8 @@ class ConstrainedNormOptimal(NormOptimal):
                                self.S)
             if self._as is not None:  # a new linearization: the same rows, the last set
                 solver.W = self._as[1].W
-            solver.warm = self.warm_start
             self._as = (self._qp[2], solver)
+        self._as[1].warm = self.warm_start
         return self._as[1]
 
     def within(self, st: cq.Structure, vec: cq.Vectors, z: np.ndarray) -> bool:
