@@ -15,7 +15,7 @@ import pinocchio as pin
 
 from ilc_pin.config.sections import ConstraintsCfg
 from ilc_pin.errors import ConfigError
-from ilc_pin.learning.base import LearnerModel
+from ilc_pin.learning.base import LearnerModel, robot_adds_gravity
 from ilc_pin.learning.constrained_qp import Bounds
 from ilc_pin.model.gains import vector
 from ilc_pin.model.robot import Robot
@@ -60,16 +60,6 @@ def build_bounds(c: ConstraintsCfg, path: str, robot: Robot, nv: int) -> Bounds:
     if c.velocity_factor is not None:
         v_max = c.velocity_factor * lim.v_max
     return Bounds(effort, rate, q_min, q_max, v_max, c.feedforward_rate)
-
-
-def robot_adds_gravity(learner: LearnerModel, robot: Robot) -> bool:
-    """Whether the robot adds gravity to the input itself: the learner's model has none
-    and the URDF's model has (the condition under which the safety gate counts a joint's
-    torque as input plus gravity)."""
-    if learner.robot is None:
-        return False
-    return (not np.any(learner.robot.model.gravity.linear)
-            and bool(np.any(robot.model.gravity.linear)))
 
 
 def added_torque(c: ConstraintsCfg, learner: LearnerModel,

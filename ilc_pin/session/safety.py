@@ -32,7 +32,7 @@ import pinocchio as pin
 
 from ilc_pin.experiment import Experiment
 from ilc_pin.model.gains import vector
-from ilc_pin.learning.constraints import robot_adds_gravity
+from ilc_pin.learning.base import robot_adds_gravity
 from ilc_pin.learning.prediction import model_runner
 from ilc_pin.trial import Trial
 
