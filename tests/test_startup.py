@@ -98,6 +98,9 @@ def test_a_urdf_is_checked_once_per_content(cache: Path, tmp_path: Path,
     urdf = tmp_path / "arm.urdf"
     shutil.copy(ROBOTS_DIR / "planar_2link.urdf", urdf)
     checked: list[Path] = []
+    from ilc_pin.model.robot import checker_digest
+
+    checker_digest()  # of the real check (the stamp's key), before it is replaced here
     monkeypatch.setattr("ilc_pin.model.robot.check_urdf", checked.append)
     validate_urdf(urdf)
     validate_urdf(urdf)
