@@ -478,3 +478,28 @@ def test_the_first_update_starts_from_the_rehearsal_on_the_learners_prediction(
     assert rehearsal == 18 and steps == [1]
     assert runs["cold"][0] is None and runs["cold"][2] == [18]
     np.testing.assert_allclose(du, runs["cold"][1], rtol=0, atol=1e-9 * np.abs(du).max())
+
+
+def test_after_a_rehearsal_that_set_up_piqp_the_first_update_solves_the_real_trials_qp(
+        monkeypatch) -> None:
+    """The plant is the 10 kg arm, the learner's model the 2 kg one, so the learner's
+    prediction of trial 0 is not trial 0. At 6 N m the active-set method gives up on the
+    rehearsal and leaves PIQP set up with the prediction's vectors; the first real update
+    must solve with trial 0's (the same du as a law built without the rehearsal)."""
+    data = ex1b({"effort": [6.0, 6.0]})
+    data["plant"] = {"robot": {"source": "planar_2link_m10"}}
+    cfg = config(data, NOILC)
+    du = {}
+    for name in ("rehearsed", "cold"):
+        if name == "cold":
+            monkeypatch.setattr(ConstrainedNormOptimal, "rehearse", lambda self, trial: None)
+        experiment = build_experiment(cfg)
+        update = experiment.loop.phases[0].updates[0]
+        if name == "rehearsed":
+            assert update.rehearsal == 0 and update._qp[3] is not None  # PIQP set up
+        update.active_set = False  # PIQP solves both
+        trial0 = experiment.runner.run(0, experiment.loop.initial_u_ff())
+        du[name] = update.delta(trial0)
+        assert update.steps == [0]
+    np.testing.assert_allclose(du["rehearsed"], du["cold"], rtol=0,
+                               atol=1e-9 * np.abs(du["cold"]).max())

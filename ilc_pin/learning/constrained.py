@@ -75,16 +75,16 @@ class PiqpSolver:
         self._ok = piqp.Status.PIQP_SOLVED
         self.solver.setup(st.P, vec.c, st.Aeq, np.zeros(st.Aeq.shape[0]), st.G, vec.l,
                           vec.h, vec.x_lb, vec.x_ub)
-        self._fresh = True
+        self._setup_with: cq.Vectors | None = vec  # until the first solve
 
     def solve(self, vec: cq.Vectors, max_iter: int | None = None) -> np.ndarray:
         """The QP's minimiser z for the trial's vectors; max_iter: the iterations allowed
         from now on (None: as set up)."""
         if max_iter is not None:
             self.solver.settings.max_iter = max_iter
-        if not self._fresh:
+        if vec is not self._setup_with:  # (a rehearsal sets up with another trial's)
             self.solver.update(c=vec.c, h_l=vec.l, h_u=vec.h, x_l=vec.x_lb, x_u=vec.x_ub)
-        self._fresh = False
+        self._setup_with = None
         status = self.solver.solve()
         if status != self._ok:
             raise SolverError(
