@@ -69,17 +69,7 @@ def experiment(case: str, constraints: dict[str, Any] | None,
         data["learning"]["updates"][0]["linearize"] = linearize
     if safety is not None:
         data["safety"] = safety
-    cfg = parse_config(data, CONFIGS[case].parent)
-    if rehearse:
-        return build_experiment(cfg)
-    from ilc_pin.learning.constrained import ConstrainedNormOptimal
-
-    plain = ConstrainedNormOptimal.rehearse
-    ConstrainedNormOptimal.rehearse = lambda self, trial: None  # type: ignore[method-assign]
-    try:
-        return build_experiment(cfg)
-    finally:
-        ConstrainedNormOptimal.rehearse = plain  # type: ignore[method-assign]
+    return build_experiment(parse_config(data, CONFIGS[case].parent), rehearse=rehearse)
 
 
 def learn(ex, updates: int, gate: SafetyGate | None = None) -> tuple[list[Trial], list[float], str]:  # type: ignore[no-untyped-def]

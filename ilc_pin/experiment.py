@@ -486,13 +486,14 @@ def initial_u_ff(cfg: Config, N: int, nv: int) -> np.ndarray | None:
 
 
 def build_experiment(cfg: Config, cache: LinearizationCache | None = None,
-                     u_ff0: np.ndarray | None = None) -> Experiment:
+                     u_ff0: np.ndarray | None = None, rehearse: bool = True) -> Experiment:
     """Build every part of the experiment; raises ConfigError/RobotError on bad input.
     cache: where `linearize: prediction` updates read their frozen linearization (and
     leave the ones they computed to be written; `linearization_cache.py`); u_ff0: the
     first trial's feedforward (N, nv) when it is not `learning.initial_u_ff` (a session
     seeded from a run): the loop starts from it and the frozen linearizations are
-    predicted from it."""
+    predicted from it; rehearse: let constrained updates rehearse on the prediction of
+    trial 0 (`ConstrainedNormOptimal.rehearse`), which serves the first update only."""
     robot = build_robot(cfg.robot)
     nv = robot.nv
     placed = place(cfg, robot)
@@ -544,7 +545,7 @@ def build_experiment(cfg: Config, cache: LinearizationCache | None = None,
     elif np.shape(u_ff0) != (cfg.time.N, nv):
         raise ConfigError(f"the first trial's feedforward has shape {np.shape(u_ff0)}, the "
                           f"config needs ({cfg.time.N}, {nv})")
-    freeze = _freezer(cfg, learner, runner, np.zeros((cfg.time.N, nv)) if u_ff0 is None
+    freeze = _freezer(cfg, learner, runner, rehearse, np.zeros((cfg.time.N, nv)) if u_ff0 is None
                       else u_ff0, cache)
     phases = build_phases(cfg, learner, q0, freeze, robot, r)
     for phase in phases:  # constrained updates check their step on the learner's model
@@ -561,11 +562,13 @@ def build_experiment(cfg: Config, cache: LinearizationCache | None = None,
                       Channel.from_config(cfg.channel))
 
 
-def _freezer(cfg: Config, learner: LearnerModel, runner: TrialRunner, u_ff0: np.ndarray,
+def _freezer(cfg: Config, learner: LearnerModel, runner: TrialRunner, rehearse: bool,
+             u_ff0: np.ndarray,
              cache: LinearizationCache | None) -> Callable[[NormOptimal, str, int], None]:
     """freeze(update, path, model_updates): linearize along the learner's predicted trial
     with u_ff0 after `model_updates` exact updates on its own model (the prediction of the
-    first trial, for 0, is computed once for every update), or read it from `cache`."""
+    first trial, for 0, is computed once for every update), or read it from `cache`; with
+    `rehearse`, a constrained update then rehearses on the prediction of the first trial."""
     first = functools.cache(lambda: predicted_trial(learner, runner, u_ff0,
                                                     cfg.stop.state_limit))
 
@@ -589,9 +592,9 @@ def _freezer(cfg: Config, learner: LearnerModel, runner: TrialRunner, u_ff0: np.
                 return
             if cache is not None:
                 cache.put(key, update.frozen, update.gains)  # type: ignore[arg-type]
-        rehearse = getattr(update, "rehearse", None)  # constrained: warm its first update
-        if rehearse is not None:
-            rehearse(first())
+        rehearsal = getattr(update, "rehearse", None)  # constrained: warm its first update
+        if rehearse and rehearsal is not None:
+            rehearsal(first())
     return freeze
 
 

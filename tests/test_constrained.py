@@ -459,8 +459,7 @@ def test_the_rows_without_the_matrix_are_the_matrixs_rows() -> None:
     np.testing.assert_allclose(st.rows(z), st.G @ z, rtol=0, atol=1e-12)
 
 
-def test_the_first_update_starts_from_the_rehearsal_on_the_learners_prediction(
-        monkeypatch, tmp_path) -> None:
+def test_the_first_update_starts_from_the_rehearsal_on_the_learners_prediction() -> None:
     """Built with `linearize: prediction`, the constrained update rehearses one update on
     the learner's prediction of trial 0 (here the exact model, so the prediction is trial
     0): the first real update then takes one active-set step instead of the rehearsal's
@@ -468,9 +467,7 @@ def test_the_first_update_starts_from_the_rehearsal_on_the_learners_prediction(
     cfg = config(ex1b({"effort": [20.0, 20.0]}), NOILC)
     runs = {}
     for name in ("rehearsed", "cold"):
-        if name == "cold":
-            monkeypatch.setattr(ConstrainedNormOptimal, "rehearse", lambda self, trial: None)
-        experiment = build_experiment(cfg)
+        experiment = build_experiment(cfg, rehearse=name == "rehearsed")
         update = experiment.loop.phases[0].updates[0]
         trial0 = experiment.runner.run(0, experiment.loop.initial_u_ff())
         runs[name] = (update.rehearsal, update.delta(trial0), list(update.steps))
@@ -481,7 +478,7 @@ def test_the_first_update_starts_from_the_rehearsal_on_the_learners_prediction(
 
 
 def test_after_a_rehearsal_that_set_up_piqp_the_first_update_solves_the_real_trials_qp(
-        monkeypatch) -> None:
+        ) -> None:
     """The plant is the 10 kg arm, the learner's model the 2 kg one, so the learner's
     prediction of trial 0 is not trial 0. At 6 N m the active-set method gives up on the
     rehearsal and leaves PIQP set up with the prediction's vectors; the first real update
@@ -491,9 +488,7 @@ def test_after_a_rehearsal_that_set_up_piqp_the_first_update_solves_the_real_tri
     cfg = config(data, NOILC)
     du = {}
     for name in ("rehearsed", "cold"):
-        if name == "cold":
-            monkeypatch.setattr(ConstrainedNormOptimal, "rehearse", lambda self, trial: None)
-        experiment = build_experiment(cfg)
+        experiment = build_experiment(cfg, rehearse=name == "rehearsed")
         update = experiment.loop.phases[0].updates[0]
         if name == "rehearsed":
             assert update.rehearsal == 0 and update._qp[3] is not None  # PIQP set up
@@ -503,3 +498,33 @@ def test_after_a_rehearsal_that_set_up_piqp_the_first_update_solves_the_real_tri
         assert update.steps == [0]
     np.testing.assert_allclose(du["rehearsed"], du["cold"], rtol=0,
                                atol=1e-9 * np.abs(du["cold"]).max())
+
+
+def test_a_step_session_rehearses_only_for_its_first_update(tmp_path) -> None:
+    """Each `ilc-pin step` builds the experiment anew, so the rehearsal serves only the
+    step that takes the first update: the one after the first command, none before it
+    (no update), none once a trial is recorded (its active set is another trial's)."""
+    import json
+    from types import SimpleNamespace
+
+    import yaml
+
+    from ilc_pin.session.session import Session
+
+    path = tmp_path / "ex1b.yaml"
+    path.write_text(yaml.safe_dump(ex1b({"effort": [20.0, 20.0]})))
+    folder = tmp_path / "session"
+
+    def rehearsal(session: Session):
+        return session.experiment.loop.phases[0].updates[0].rehearsal
+
+    first = Session(path, folder)
+    assert rehearsal(first) is None
+    first.step()  # the first command: no update yet
+    assert rehearsal(Session(path, folder)) == 18  # the next step takes the first update
+    state = json.loads((folder / "session.json").read_text())
+    recorded = tmp_path / "recorded"
+    recorded.mkdir()
+    (recorded / "session.json").write_text(json.dumps(state | {"trials": [{"iteration": 0}]}))
+    assert Session._first_update_next(SimpleNamespace(dir=recorded)) is False
+    assert Session._first_update_next(SimpleNamespace(dir=folder)) is True

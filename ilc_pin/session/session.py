@@ -387,7 +387,8 @@ class Session:
     def _build(self, u_ff0: np.ndarray | None) -> None:
         """The experiment (its loop starting from, and its frozen linearizations predicted
         from, u_ff0: a seeded first command; None: the config's initial_u_ff or zero)."""
-        self.experiment: Experiment = build_experiment(self.config, self.cache, u_ff0)
+        self.experiment: Experiment = build_experiment(self.config, self.cache, u_ff0,
+                                                       rehearse=self._first_update_next())
         ex = self.experiment
         self.loop = ex.loop
         self.gate = SafetyGate(ex)
@@ -395,6 +396,21 @@ class Session:
         self.resolved = self.config.resolved()
         self.nv = ex.robot.nv
         self.names = ex.robot.joint_names
+
+    def _first_update_next(self) -> bool:
+        """Whether this step takes the session's first update (a command is pending and no
+        trial is recorded yet), the only one a constrained update's rehearsal serves (each
+        step is its own process). A file that does not read as a session counts as no: the
+        step's own checks report it."""
+        path = self.dir / SESSION_FILE
+        if not path.is_file() or path.is_symlink():
+            return False
+        try:
+            state = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return False
+        return (isinstance(state, dict) and state.get("trials") == []
+                and bool(state.get("commands")))
 
     def _seeded_u_ff(self) -> np.ndarray | None:
         """The learned signal of command 0 of a session started with --seed (what the robot
