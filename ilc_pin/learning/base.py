@@ -50,7 +50,6 @@ class LearnerModel:
         return self.dt * (G[:, :, self.nv:] @ B2)
 
 
-
 def robot_adds_gravity(learner: LearnerModel, robot: Robot) -> bool:
     """Whether the robot adds gravity to the input itself: the learner's model has none
     and the URDF's model has (the safety gate then counts a joint's torque as input plus
@@ -59,6 +58,7 @@ def robot_adds_gravity(learner: LearnerModel, robot: Robot) -> bool:
         return False
     return (not np.any(learner.robot.model.gravity.linear)
             and bool(np.any(robot.model.gravity.linear)))
+
 
 class Update(ABC):
     """One additive feedforward correction, computed from a finished trial."""

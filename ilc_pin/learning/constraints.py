@@ -7,11 +7,9 @@ warning that J cannot reach zero."""
 from __future__ import annotations
 
 import logging
-
 from collections.abc import Callable
 
 import numpy as np
-import pinocchio as pin
 
 from ilc_pin.config.sections import ConstraintsCfg
 from ilc_pin.errors import ConfigError
@@ -70,13 +68,7 @@ def added_torque(c: ConstraintsCfg, learner: LearnerModel,
     input itself)."""
     if c.effort != "urdf" or not robot_adds_gravity(learner, robot):
         return None
-    model = robot.model.copy()
-    data = model.createData()
-
-    def gravity(q: np.ndarray) -> np.ndarray:
-        return np.array([pin.computeGeneralizedGravity(model, data, qk) for qk in q])
-
-    return gravity
+    return robot.gravity
 
 
 def check_reference(b: Bounds, path: str, learner: LearnerModel, r: np.ndarray,

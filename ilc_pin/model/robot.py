@@ -374,6 +374,10 @@ class Robot:
         zero = np.zeros(self.nv)
         return pin.rnea(self.model, self.data, q, v, zero) + self.model.damping * v
 
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """The gravity torque g(q_k) at every row of q (K, nq), shape (K, nv) [N m]."""
+        return np.array([pin.computeGeneralizedGravity(self.model, self.data, qk) for qk in q])
+
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """v_dot = M^-1 (tau - n(q, v)) by ABA with friction, shape (nv,) [rad/s^2]."""
         return pin.aba(self.model, self.data, q, v, tau - self.model.damping * v)

@@ -133,8 +133,7 @@ class SafetyGate:
                              for k in range(len(a))])
         tau = np.array(trial.u, float)
         if self.add_gravity:
-            tau += np.array([pin.computeGeneralizedGravity(model, data, q[k])
-                             for k in range(len(tau))])
+            tau += self.full.gravity(q[:len(tau)])
         return tau
 
     def predict(self, u_ff: np.ndarray, last: Trial | None = None,

@@ -50,7 +50,6 @@ from pathlib import Path
 from typing import Any, Self
 
 import numpy as np
-import pinocchio as pin
 
 from ilc_pin import safe_fs
 from ilc_pin.config.safe_yaml import YamlError, dump_yaml, read_yaml
@@ -589,10 +588,7 @@ class Session:
             was = "gravity" in seed_cfg.channel.robot_compensates
             now = "gravity" in self.config.channel.robot_compensates
             if was != now:  # learned input minus the model terms the robot compensates
-                robot = self.experiment.robot
-                data = robot.model.createData()
-                g = np.array([pin.computeGeneralizedGravity(robot.model, data, q)
-                              for q in self.measured.q_ref[:-1]])
+                g = self.experiment.robot.gravity(self.measured.q_ref[:-1])
                 u = u + g * ((1.0 if was else 0.0) - (1.0 if now else 0.0))
         return np.array(u, float)
 

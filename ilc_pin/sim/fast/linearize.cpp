@@ -399,13 +399,8 @@ void box_lq_into(const bp::object &Acl_obj, const bp::object &BP_obj, const bp::
     raise(PyExc_ValueError, "box_lq_into: start must be in 0 .. N-1");
   const Array out(out_obj, "out", {4, N, nx > nv ? nx : nv}, true);
   const Py_ssize_t wo = nx > nv ? nx : nv; // the row stride of out
-  struct Rows
-  {
-    double *base;
-    Py_ssize_t stride;
-    double *data() const { return base; }
-  };
-  const Rows fr{masks.data(), nv}, ch{masks.data() + N * nv, nv}, f{masks.data() + 2 * N * nv, nv};
+  // the masks' three (N, nv) blocks: free, chain, f
+  const double *const fr = masks.data(), *const ch = fr + N * nv, *const f = ch + N * nv;
   double *const dx_out = out.data(), *const a_out = out.data() + N * wo,
                *const du_out = out.data() + 2 * N * wo, *const g_out = out.data() + 3 * N * wo;
   bool ok = true;
@@ -421,7 +416,7 @@ void box_lq_into(const bp::object &Acl_obj, const bp::object &BP_obj, const bp::
                   *const ps = Ps + N * n * n;
     Mat P(n, n), PA(n, n), PB(n, m), Qxx(n, n), Qwx(m, n), Qww(m, m), Ak(n, n), Bk(n, m),
       KRt(nx, nv), T(n, n);
-    Vec p(n), pc(n), qw(m), ck(n), hx(n), hw(m), t(nv);
+    Vec p(n), pc(n), qw(m), ck(n), hx(n), t(nv);
     Eigen::LLT<Mat> llt(m);
     // terminal: 1/2 dx_N^T CQC_N dx_N + qx_{N-1}^T dx_N
     if (start == N - 1)
@@ -442,8 +437,8 @@ void box_lq_into(const bp::object &Acl_obj, const bp::object &BP_obj, const bp::
     {
       const Map Acl_k(Acl.data() + k * nx * nx, nx, nx), BP_k(BP.data() + k * nx * nv, nx, nv);
       const Map Kf_k(Kf.data() + k * nv * nx, nv, nx);
-      const VMap free_k(fr.data() + k * nv, nv), chain_k(ch.data() + k * nv, nv),
-        f_k(f.data() + k * nv, nv), su_k(su.data() + k * nv, nv);
+      const VMap free_k(fr + k * nv, nv), chain_k(ch + k * nv, nv),
+        f_k(f + k * nv, nv), su_k(su.data() + k * nv, nv);
       // top-right of the stage cost in the (x, w) variables: du = -Pinv Kf dx + Pinv a,
       // a = D_free w + D_chain a_prev + f. Cost in (dx, a): 1/2 dx^T Kf^T Rt Kf dx
       // - dx^T Kf^T Rt a + 1/2 a^T Rt a + (Pinv^T su)^T (a - Kf dx).
@@ -536,8 +531,8 @@ void box_lq_into(const bp::object &Acl_obj, const bp::object &BP_obj, const bp::
       {
         const Map Acl_k(Acl.data() + k * nx * nx, nx, nx), BP_k(BP.data() + k * nx * nv, nx, nv);
         const Map Kf_k(Kf.data() + k * nv * nx, nv, nx);
-        const VMap free_k(fr.data() + k * nv, nv), chain_k(ch.data() + k * nv, nv),
-          f_k(f.data() + k * nv, nv), su_k(su.data() + k * nv, nv);
+        const VMap free_k(fr + k * nv, nv), chain_k(ch + k * nv, nv),
+          f_k(f + k * nv, nv), su_k(su.data() + k * nv, nv);
         w = Eigen::Map<const Vec>(kr + k * m, m);
         w.noalias() += Eigen::Map<const RowMat>(Kr + k * m * n, m, n) * x;
         ak = f_k + free_k.cwiseProduct(w);
