@@ -572,6 +572,151 @@ void box_lq_into(const bp::object &Acl_obj, const bp::object &BP_obj, const bp::
     raise(PyExc_ArithmeticError, "box_lq_into: a Qww is not positive definite");
 }
 
+// The Newton step of the constrained update's interior-point method (the reference:
+// ilc_pin.learning.interior_point.newton_step_python). The LQ problem in the applied
+// input's change a_k (the input) and the state s_k = (dx_k, a_{k-1}):
+//   dx_{k+1} = Acl_k dx_k + BP_k a_k,  s_0 = 0,
+//   stage cost 1/2 dx^T Hxx_k dx + a^T Hwx_k dx + 1/2 a^T Raa a + 1/2 sig_e a^2
+//   + 1/2 sig_r (a - a_prev)^2 (each joint) + gx_k dx + ga_k a + gp_k a_prev;
+//   terminal 1/2 dx^T Hxx_N dx + gx_N dx.
+// The cost-to-go of stage k+1 depends on a_k only through the next state, and a_{k-1}
+// enters stage k only through the diagonal rate term, so the recursion takes the
+// dx-block products (nx^3) rather than those of the augmented state (nx + nv)^3.
+// factor = 1: the backward recursion's gains are computed and kept in `work`; factor = 0:
+// only the linear terms are swept, with the gains of the last factor = 1 call.
+void ipm_lq_into(const bp::object &Acl_obj, const bp::object &BP_obj, const bp::object &Hxx_obj,
+                 const bp::object &Hwx_obj, const bp::object &Raa_obj,
+                 const bp::object &sig_obj, const bp::object &gx_obj, const bp::object &ga_obj,
+                 const bp::object &gp_obj, long factor, const bp::object &work_obj,
+                 const bp::object &dx_obj, const bp::object &a_obj)
+{
+  const Py_ssize_t N = bp::len(BP_obj);
+  if (N < 1)
+    raise(PyExc_ValueError, "ipm_lq_into needs at least one sample");
+  const Py_ssize_t nx = bp::len(BP_obj[0]), nv = bp::len(BP_obj[0][0]), m = nv;
+  const Array Acl(Acl_obj, "Acl", {N, nx, nx}, false), BP(BP_obj, "BP", {N, nx, nv}, false);
+  const Array Hxx(Hxx_obj, "Hxx", {N + 1, nx, nx}, false), Hwx(Hwx_obj, "Hwx", {N, nv, nx}, false);
+  const Array Raa(Raa_obj, "Raa", {nv, nv}, false);
+  const Array sig(sig_obj, "sig", {2, N, nv}, false), gx(gx_obj, "gx", {N + 1, nx}, false);
+  const Array ga(ga_obj, "ga", {N, nv}, false), gp(gp_obj, "gp", {N, nv}, false);
+  const Array work(work_obj, "work", {N * (2 * m * nx + m * nv + m * m)}, true);
+  const Array dx_out(dx_obj, "dx", {N, nx}, true), a_out(a_obj, "a", {N, nv}, true);
+  bool ok = true;
+  {
+    NoGil no_gil;
+    using Map = Eigen::Map<const RowMat>;
+    using VMap = Eigen::Map<const Vec>;
+    const double *const sig_e = sig.data(), *const sig_r = sig.data() + N * nv;
+    // per stage: Kx (m, nx), Kp (m, nv), the factor L of Qww (m, m), Qwx (m, nx); the
+    // feedforward kff (m) of the current sweep in a buffer of its own
+    const Py_ssize_t stride = 2 * m * nx + m * nv + m * m;
+    std::vector<double> kff_all(N * m);
+    Vec px = VMap(gx.data() + N * nx, nx), pxn(nx), pp = Vec::Zero(nv), qw(m);
+    if (factor)
+    {
+      RowMat Pxx = Map(Hxx.data() + N * nx * nx, nx, nx), Pxp = RowMat::Zero(nx, nv),
+             Ppp = RowMat::Zero(nv, nv), T1(m, nx), Qxx(nx, nx), Qwx(m, nx), Qww(m, m),
+             PA(nx, nx), Kx(m, nx), Kp(m, nv);
+      const Map R(Raa.data(), nv, nv);
+      Eigen::LLT<Mat> llt(m);
+      for (Py_ssize_t k = N - 1; k >= 0; --k)
+      {
+        const Map A(Acl.data() + k * nx * nx, nx, nx), B(BP.data() + k * nx * nv, nx, nv);
+        const VMap se(sig_e + k * nv, nv), sr(sig_r + k * nv, nv);
+        T1.noalias() = B.transpose() * Pxx;
+        T1 += Pxp.transpose();
+        PA.noalias() = Pxx * A;
+        Qxx = Map(Hxx.data() + k * nx * nx, nx, nx);
+        Qxx.noalias() += A.transpose() * PA;
+        Qwx = Map(Hwx.data() + k * nv * nx, nv, nx);
+        Qwx.noalias() += T1 * A;
+        Qww = R;
+        Qww.noalias() += T1 * B;
+        Qww.noalias() += B.transpose() * Pxp;
+        Qww += Ppp;
+        Qww.diagonal() += se + sr;
+        qw = VMap(ga.data() + k * nv, nv);
+        qw.noalias() += B.transpose() * px;
+        qw += pp;
+        llt.compute(Qww);
+        if (llt.info() != Eigen::Success)
+        {
+          ok = false;
+          break;
+        }
+        double *const wk = work.data() + k * stride;
+        Kx = -Qwx;
+        llt.solveInPlace(Kx);
+        Kp = sr.asDiagonal();  // -Qwp = diag(sr)
+        llt.solveInPlace(Kp);
+        Eigen::Map<Vec> kff(kff_all.data() + k * m, m);
+        kff = -qw;
+        llt.solveInPlace(kff);
+        Eigen::Map<RowMat>(wk, m, nx) = Kx;
+        Eigen::Map<RowMat>(wk + m * nx, m, nv) = Kp;
+        Eigen::Map<RowMat>(wk + m * nx + m * nv, m, m) = llt.matrixL();
+        Eigen::Map<RowMat>(wk + m * nx + m * nv + m * m, m, nx) = Qwx;
+        // the cost-to-go of stage k
+        pxn = VMap(gx.data() + k * nx, nx);
+        pxn.noalias() += A.transpose() * px;
+        pxn.noalias() += Qwx.transpose() * kff;
+        px = pxn;
+        pp = VMap(gp.data() + k * nv, nv) - sr.cwiseProduct(kff);
+        Pxx = Qxx;
+        Pxx.noalias() += Qwx.transpose() * Kx;
+        PA = Pxx.transpose();
+        Pxx = 0.5 * (Pxx + PA);
+        Pxp.noalias() = Qwx.transpose() * Kp;
+        Ppp = -(sr.asDiagonal() * Kp);
+        Ppp.diagonal() += sr;
+      }
+    }
+    else
+    {
+      Vec t(m);
+      for (Py_ssize_t k = N - 1; k >= 0; --k)
+      {
+        const Map A(Acl.data() + k * nx * nx, nx, nx), B(BP.data() + k * nx * nv, nx, nv);
+        const VMap sr(sig_r + k * nv, nv);
+        const double *const wk = work.data() + k * stride;
+        const Map L_k(wk + m * nx + m * nv, m, m), Qwx_k(wk + m * nx + m * nv + m * m, m, nx);
+        qw = VMap(ga.data() + k * nv, nv);
+        qw.noalias() += B.transpose() * px;
+        qw += pp;
+        t = -qw;
+        L_k.triangularView<Eigen::Lower>().solveInPlace(t);
+        L_k.transpose().triangularView<Eigen::Upper>().solveInPlace(t);
+        Eigen::Map<Vec>(kff_all.data() + k * m, m) = t;
+        pxn = VMap(gx.data() + k * nx, nx);
+        pxn.noalias() += A.transpose() * px;
+        pxn.noalias() += Qwx_k.transpose() * t;
+        px = pxn;
+        pp = VMap(gp.data() + k * nv, nv) - sr.cwiseProduct(t);
+      }
+    }
+    if (ok)
+    {
+      Vec x = Vec::Zero(nx), xn(nx), p = Vec::Zero(nv), w(m);
+      for (Py_ssize_t k = 0; k < N; ++k)
+      {
+        const Map A(Acl.data() + k * nx * nx, nx, nx), B(BP.data() + k * nx * nv, nx, nv);
+        const double *const wk = work.data() + k * stride;
+        w = VMap(kff_all.data() + k * m, m);
+        w.noalias() += Map(wk, m, nx) * x;
+        w.noalias() += Map(wk + m * nx, m, nv) * p;
+        xn.noalias() = A * x;
+        xn.noalias() += B * w;
+        x.swap(xn);
+        p = w;
+        Eigen::Map<Vec>(dx_out.data() + k * nx, nx) = x;
+        Eigen::Map<Vec>(a_out.data() + k * nv, nv) = w;
+      }
+    }
+  }
+  if (!ok)
+    raise(PyExc_ArithmeticError, "ipm_lq_into: a Qww is not positive definite");
+}
+
 BOOST_PYTHON_MODULE(_linearize)
 {
   bp::def("step_jacobians_into", &step_jacobians_into,
@@ -592,4 +737,8 @@ BOOST_PYTHON_MODULE(_linearize)
           "One active-set step of the constrained update: x, a, du and the gradient in a.");
   bp::def("lin_rollout_into", &lin_rollout_into, (bp::arg("A"), "B", "du", "dx"),
           "The linearization's states dx_1..dx_N driven by du.");
+  bp::def("ipm_lq_into", &ipm_lq_into,
+          (bp::arg("Acl"), "BP", "Hxx", "Hwx", "Raa", "sig", "gx", "ga", "gp", "factor", "work",
+           "dx", "a"),
+          "The Newton step of the constrained update's interior-point method into dx, a.");
 }

@@ -175,3 +175,31 @@ def lin_rollout(A: np.ndarray, B: np.ndarray, du: np.ndarray) -> np.ndarray:
     dx = np.empty((N, nx))
     module.lin_rollout_into(_array(A), _array(B), _array(du), dx)
     return dx
+
+
+def ipm_lq(A_cl: np.ndarray, BP: np.ndarray, Hxx: np.ndarray, Hwx: np.ndarray,
+           Raa: np.ndarray, sig: np.ndarray, gx: np.ndarray, ga: np.ndarray, gp: np.ndarray,
+           factor: bool, work: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The Newton step of the constrained update's interior-point method, compiled
+    (`interior_point.newton_step_python` is the reference): (dx_1..dx_N (N, nx),
+    a (N, nv)) minimising the LQ model of `interior_point.py`: dynamics A_cl (N, nx, nx),
+    BP (N, nx, nv); the cost's blocks Hxx (N+1, nx, nx; the terminal last), Hwx
+    (N, nv, nx), Raa (nv, nv); the barrier weights sig (2, N, nv) (on a_k; on
+    a_k - a_{k-1}, sig[1, 0] unused); the linear terms gx (N+1, nx), ga, gp (N, nv).
+    factor: recompute the recursion's gains into `work` (`ipm_lq_work`), else reuse the
+    last call's (the same sig). Raises numpy.linalg.LinAlgError if a Qww is not positive
+    definite, BuildError if the module is unavailable."""
+    module = _load()
+    N, nx, nv = np.shape(BP)
+    dx, a = np.empty((N, nx)), np.empty((N, nv))
+    try:
+        module.ipm_lq_into(*(_array(v) for v in (A_cl, BP, Hxx, Hwx, Raa, sig, gx, ga, gp)),
+                           int(bool(factor)), work, dx, a)
+    except ArithmeticError as exc:
+        raise np.linalg.LinAlgError(str(exc)) from exc
+    return dx, a
+
+
+def ipm_lq_work(N: int, nx: int, nv: int) -> np.ndarray:
+    """The store of `ipm_lq`'s gains: N (2 nv nx + 2 nv^2) floats."""
+    return np.zeros(N * (2 * nv * nx + 2 * nv * nv))
