@@ -128,9 +128,10 @@ def test_the_active_set_method_finds_the_interior_point_solvers_minimiser() -> N
         fast = ConstrainedNormOptimal(learner, Q, R, None, bounds)
         du = fast.delta(trial)
         piqp = ConstrainedNormOptimal(learner, Q, R, None, bounds, eps=1e-12)  # a tight reference
-        piqp.active_set = False
+        piqp.active_set = piqp.interior_point = False
         ref = piqp.delta(trial)
         assert fast.steps[0] > 0 and piqp.steps == [0]  # each by its own method
+        assert fast.solved_by == ["active set"] and piqp.solved_by == ["PIQP"]
         np.testing.assert_allclose(du, ref, rtol=0, atol=1e-7 * np.abs(ref).max())
         # warm-started from its own active set, the same QP takes one step
         assert np.array_equal(fast.delta(trial), du) or np.abs(fast.delta(trial) - du).max() < 1e-12
@@ -263,7 +264,7 @@ def test_a_qp_the_solver_cannot_solve_ends_the_run_as_solver_failed(tmp_path) ->
     cfg = config(ex1b({"effort": [6.0, 6.0]}), NOILC)
     experiment = build_experiment(cfg)
     update = experiment.loop.phases[0].updates[0]
-    update.active_set = False  # the interior-point solver's failure path
+    update.active_set = update.interior_point = False  # PIQP's failure path
     update.max_iter = 2  # too few for this QP
     summary = experiment.loop.run(tmp_path, cfg.resolved())
     assert summary["stop_reason"] == "solver_failed"
@@ -478,11 +479,15 @@ def test_the_first_update_starts_from_the_rehearsal_on_the_learners_prediction()
 
 
 def test_after_a_rehearsal_that_set_up_piqp_the_first_update_solves_the_real_trials_qp(
-        ) -> None:
+        monkeypatch) -> None:
     """The plant is the 10 kg arm, the learner's model the 2 kg one, so the learner's
     prediction of trial 0 is not trial 0. At 6 N m the active-set method gives up on the
-    rehearsal and leaves PIQP set up with the prediction's vectors; the first real update
-    must solve with trial 0's (the same du as a law built without the rehearsal)."""
+    rehearsal and, the interior-point method switched off, leaves PIQP set up with the
+    prediction's vectors; the first real update must solve with trial 0's (the same du as
+    a law built without the rehearsal)."""
+    from ilc_pin.learning.interior_point import InteriorPoint
+
+    monkeypatch.setattr(InteriorPoint, "applies", staticmethod(lambda st, vec: False))
     data = ex1b({"effort": [6.0, 6.0]})
     data["plant"] = {"robot": {"source": "planar_2link_m10"}}
     cfg = config(data, NOILC)

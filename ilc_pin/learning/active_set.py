@@ -33,12 +33,14 @@ meets every bound and every multiplier has its sign: it is the QP's minimiser
 (the KKT conditions hold; the QP is convex).
 
 Not handled here (`solve` returns None and the caller falls back to the interior-point
-solver): a violated position or velocity bound (a state constraint), an input gain P that
-is not invertible, rows on the feedforward alone (`feedforward_rate`, never tried), and
-no convergence within `max_iter` steps or no progress (the number of rows that break the
-KKT conditions, violated outside W or of the wrong sign in it, not falling below its
-least for 4 steps): measured, the rate case of `benchmarks/constrained_update.py` (the
-step oscillates) and effort with rate bounds on the Panda (a cycle near the solution).
+method of `interior_point.py`, then PIQP): a violated position or velocity bound (a state
+constraint), an input gain P that is not invertible, rows on the feedforward alone
+(`feedforward_rate`, never tried), and no convergence within `max_iter` steps or no
+progress (the number of rows that break the KKT conditions, violated outside W or of the
+wrong sign in it, not falling below its least for 4 steps): measured, the rate case of
+`benchmarks/constrained_update.py` (the step oscillates) and effort with rate bounds on
+the Panda (a cycle near the solution). The interior-point method also polishes its
+solution with a few of these steps from the rows it holds at a bound.
 """
 
 from __future__ import annotations
@@ -138,8 +140,7 @@ class ActiveSet:
             if len(changes) > 4 and min(changes[-4:]) >= min(changes[:-4]):
                 break  # no progress
             W = new
-        log.info("active set: no convergence in %d steps; the interior-point solver takes "
-                 "over", step)
+        log.info("active set: no convergence in %d steps", step)
         return None
 
     def applied(self, z: np.ndarray) -> np.ndarray:

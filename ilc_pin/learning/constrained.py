@@ -5,13 +5,20 @@ trial), plus bounds on the applied input, its rate and the predicted joint posit
 velocities (`constrained_qp.py`). Each update first takes the unconstrained minimiser (the
 Riccati sweep): if the linear model predicts it within every bound it is also the
 constrained minimiser (the QP is convex) and is returned as it is. Otherwise the sparse
-QP is solved by the primal-dual active-set method of `active_set.py` (one Riccati
-recursion per step, warm-started from the last update's active set); where that method
-does not apply or does not converge, by PIQP (a proximal interior-point method) with its
-multistage KKT solver, which factorises the stage-ordered problem block by block in
-O(N (nx + nv)^3), for this and every later update. With a frozen linearization PIQP is
-set up once and each update only changes the vectors (an interior-point method starts
-each solve from its own centred point, so the last solution is not reused as a start).
+QP is solved by the first of three methods that converges, the later ones taking over
+for this and every later update where one does not:
+
+- the primal-dual active-set method of `active_set.py` (one Riccati recursion per step,
+  warm-started from the last update's active set: exact, and the fastest where it
+  converges, as it does with effort bounds);
+- the interior-point method of `interior_point.py` (one Riccati factorization per Newton
+  iteration, started from the last update's multipliers), for rate bounds, on which the
+  active-set method wanders; it bounds the applied input and its rate only;
+- PIQP (a proximal interior-point method) with its multistage KKT solver, which
+  factorises the stage-ordered problem block by block, for the rest: bounds on the
+  commanded feedforward's rate, and position or velocity bounds the other two leave
+  violated. With a frozen linearization PIQP is set up once and each update only changes
+  the vectors (it starts each solve from its own centred point).
 
 With `model_passes` > 0 and the learner's model (`use_model`), the new input is then run
 on that (nonlinear) model, whose trial is what the safety gate checks; where its applied
@@ -30,6 +37,7 @@ from ilc_pin.errors import LinearizationError, SolverError
 from ilc_pin.learning import constrained_qp as cq
 from ilc_pin.learning.active_set import ActiveSet
 from ilc_pin.learning.base import LearnerModel
+from ilc_pin.learning.interior_point import InteriorPoint
 from ilc_pin.learning.linearization import Linearization
 from ilc_pin.learning.norm_optimal import NormOptimal, riccati_apply
 from ilc_pin.sim.rollout import TrialRunner
@@ -115,10 +123,20 @@ class ConstrainedNormOptimal(NormOptimal):
         self.warm_start = True
         #: per QP solved: the active-set method's Riccati steps (0: solved by PIQP)
         self.steps: list[int] = []
-        #: the steps of the rehearsal on the learner's prediction (`rehearse`), or None
+        #: the steps of the rehearsal on the learner's prediction (`rehearse`), or None;
+        #: the method that solved its QP (as in `solved_by`), or None
         self.rehearsal: int | None = None
+        self.rehearsed_by: str | None = None
         self._rehearsing = False
         self._as: tuple[cq.Structure, ActiveSet] | None = None
+        #: then by the interior-point method on the Riccati structure (interior_point.py)
+        #: where the active-set method does not converge or apply, PIQP where neither does
+        self.interior_point = True
+        self._ip: tuple[cq.Structure, InteriorPoint] | None = None
+        #: per QP solved: which method solved it ("active set", "interior point", "PIQP")
+        self.solved_by: list[str] = []
+        #: per QP the interior-point method solved: its Newton iterations
+        self.iterations: list[int] = []
         #: the learner's model's trial runner (`use_model`), None: no model check
         self.model: TrialRunner | None = None
         #: model checks after the QP (`ConstraintsCfg.model_passes`)
@@ -133,9 +151,12 @@ class ConstrainedNormOptimal(NormOptimal):
         """One update along `trial`, the learner's own prediction of the first trial, taken
         when the linearization is frozen (before trial 0); its step is dropped, what it
         leaves is kept: the QP's structure, the active set (the first real update's warm
-        start) or, where the active-set method does not converge, the interior-point
-        solver's setup. A QP that cannot be solved here is left for the first real update
-        to report. `rehearsal`: the active-set steps it took (0: PIQP), or None."""
+        start) or PIQP's setup, and which methods did not converge (the interior-point
+        method's multipliers are dropped: on the MuJoCo rate case of
+        benchmarks/constrained_update.py the first update took 15 iterations from them
+        and 13 from its cold start). A QP that cannot be solved here is left for the
+        first real update to report. `rehearsal`: the active-set steps it took (0: another
+        method, `rehearsed_by`), or None."""
         if self.frozen is None or self.unusable is not None:
             return
         self._rehearsing = True
@@ -148,7 +169,12 @@ class ConstrainedNormOptimal(NormOptimal):
         finally:
             self._rehearsing = False
         self.rehearsal = self.steps[-1] if self.steps else None
+        self.rehearsed_by = self.solved_by[-1] if self.solved_by else None
+        if self._ip is not None:  # its multipliers are a worse start than unit ones: the
+            self._ip[1].last = None  # first update took 15 iterations from them, 13 cold
         self.steps.clear()
+        self.solved_by.clear()
+        self.iterations.clear()
         self.qp_solves = 0
 
     def use_model(self, model: TrialRunner) -> None:
@@ -232,16 +258,30 @@ class ConstrainedNormOptimal(NormOptimal):
         vec = self._vectors(st, lin, trial) if vec is None else vec
         assert self._qp is not None
         self.qp_solves += 1
-        if self.active_set and not st.ff_rate_rows and np.linalg.cond(self.P_in) < 1e12:
+        reduced = not st.ff_rate_rows and np.linalg.cond(self.P_in) < 1e12
+        if self.active_set and reduced:
             z0 = self._z0(lin, trial) if z0 is None else z0
             found = self._active_set(lin, trial).solve(vec, z0)
             if found is not None:
                 self.steps.append(found.steps)
+                self.solved_by.append("active set")
                 return cq.split(st, found.z)[0]
-            self.active_set = False  # it did not converge: PIQP from now on
-            log.info("constrained update: the active-set method did not converge; PIQP "
-                     "solves this and the later updates")
+            self.active_set = False  # it did not converge: not tried again
+            log.info("constrained update: the active-set method did not converge; the "
+                     "interior-point method solves this and the later updates")
+        if self.interior_point and reduced:
+            z0 = self._z0(lin, trial) if z0 is None else z0
+            done = self._interior_point(lin, trial).solve(vec, z0)
+            if done is not None:
+                self.steps.append(0)
+                self.solved_by.append("interior point")
+                self.iterations.append(done.iterations)
+                return cq.split(st, done.z)[0]
+            self.interior_point = False
+            log.info("constrained update: the interior-point method did not converge; "
+                     "PIQP solves this and the later updates")
         self.steps.append(0)
+        self.solved_by.append("PIQP")
         solver = self._qp[3]
         if solver is None:
             solver = PiqpSolver(st, vec, self.eps, self.max_iter)
@@ -266,6 +306,18 @@ class ConstrainedNormOptimal(NormOptimal):
             self._as = (self._qp[2], solver)
         self._as[1].warm = self.warm_start
         return self._as[1]
+
+    def _interior_point(self, lin: Linearization, trial: Trial) -> InteriorPoint:
+        """The interior-point solver of the current structure (its last multipliers are
+        the next update's start)."""
+        assert self._qp is not None
+        if self._ip is None or self._ip[0] is not self._qp[2]:
+            solver = InteriorPoint(self._active_set(lin, trial))
+            if self._ip is not None:  # a new linearization: the same rows, the last duals
+                solver.last = self._ip[1].last
+            self._ip = (self._qp[2], solver)
+        self._ip[1].warm = self.warm_start
+        return self._ip[1]
 
     def within(self, st: cq.Structure, vec: cq.Vectors, z: np.ndarray) -> bool:
         """Whether z meets every bound of the QP (to FEASIBILITY_TOL)."""
