@@ -35,16 +35,26 @@ def qp_cost(update: ConstrainedNormOptimal, trial, du: np.ndarray) -> float:
     return float(0.5 * z @ (st.P @ z) + vec.c @ z)
 
 
+def interior(update: ConstrainedNormOptimal, trial) -> InteriorPoint:
+    """The interior-point solver `update` will use on `trial` (its linearization frozen
+    along the trial, so the solver is kept from update to update)."""
+    update.freeze(Linearizer(update.learner)(trial))
+    update._structure(update.frozen, trial)
+    return update._interior_point(update.frozen, trial)
+
+
 def solved(bounds: cq.Bounds, learner, trial, by: str, polish: bool = True
            ) -> tuple[np.ndarray, ConstrainedNormOptimal]:
     update = ConstrainedNormOptimal(learner, Q, R, None, bounds, eps=1e-12)
     update.active_set = by == "active set"
     update.interior_point = by != "PIQP"
+    ip = None
     if not polish:
-        update._structure(Linearizer(learner)(trial), trial)
-        update._interior_point(update._qp[0], trial).polishing = False
+        ip = interior(update, trial)
+        ip.polishing = False
     du = update.delta(trial)
     assert update.solved_by == [by]
+    assert ip is None or update._ip[1] is ip  # the solver set up above solved it
     return du, update
 
 
@@ -134,9 +144,9 @@ def test_without_its_correctors_and_warm_start_it_finds_the_same_minimiser() -> 
     plain = ConstrainedNormOptimal(learner, Q, R, None, bounds)
     plain.active_set = False
     plain.warm_start = False
-    plain._structure(Linearizer(learner)(trial), trial)
-    plain._interior_point(plain._qp[0], trial).correctors = 0
+    interior(plain, trial).correctors = 0
     np.testing.assert_allclose(plain.delta(trial), du, rtol=0, atol=1e-7 * np.abs(du).max())
+    assert plain._ip[1].correctors == 0 and plain.solved_by == ["interior point"]
     # warm-started from its own multipliers the same QP takes fewer iterations
     update.delta(trial)
     assert update.iterations[1] < update.iterations[0]
@@ -180,3 +190,17 @@ def test_after_a_rehearsal_by_the_interior_point_method_the_first_update_solves_
     assert by["rehearsed"] == by["cold"] == ["interior point"]
     np.testing.assert_allclose(du["rehearsed"], du["cold"], rtol=0,
                                atol=1e-7 * np.abs(du["cold"]).max())
+
+
+def test_where_it_does_not_converge_piqp_solves_this_and_the_later_updates() -> None:
+    learner, trial = case()
+    bounds = only("rate")(learner, trial)
+    ref, _ = solved(bounds, learner, trial, "PIQP")
+    update = ConstrainedNormOptimal(learner, Q, R, None, bounds, eps=1e-12)
+    update.active_set = False
+    interior(update, trial).max_iter = 2  # too few
+    du = update.delta(trial)
+    assert update.solved_by == ["PIQP"] and not update.interior_point
+    np.testing.assert_allclose(du, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+    update.delta(trial)
+    assert update.solved_by == ["PIQP", "PIQP"]
