@@ -626,8 +626,9 @@ void ipm_lq_into(const bp::object &Acl_obj, const bp::object &BP_obj, const bp::
         T1.noalias() = B.transpose() * Pxx;
         T1 += Pxp.transpose();
         PA.noalias() = Pxx * A;
+        // Qxx and P are symmetric: only their lower triangles are computed
         Qxx = Map(Hxx.data() + k * nx * nx, nx, nx);
-        Qxx.noalias() += A.transpose() * PA;
+        Qxx.triangularView<Eigen::Lower>() += A.transpose() * PA;
         Qwx = Map(Hwx.data() + k * nv * nx, nv, nx);
         Qwx.noalias() += T1 * A;
         Qww = R;
@@ -663,9 +664,9 @@ void ipm_lq_into(const bp::object &Acl_obj, const bp::object &BP_obj, const bp::
         px = pxn;
         pp = VMap(gp.data() + k * nv, nv) - sr.cwiseProduct(kff);
         Pxx = Qxx;
-        Pxx.noalias() += Qwx.transpose() * Kx;
-        PA = Pxx.transpose();
-        Pxx = 0.5 * (Pxx + PA);
+        Pxx.triangularView<Eigen::Lower>() += Qwx.transpose() * Kx;
+        PA = Pxx.selfadjointView<Eigen::Lower>();
+        Pxx = PA;
         Pxp.noalias() = Qwx.transpose() * Kp;
         Ppp = -(sr.asDiagonal() * Kp);
         Ppp.diagonal() += sr;
