@@ -104,15 +104,17 @@ class ActiveSet:
         self.warm = True  # start from it (else from the rows z0 violates)
 
     # ---- the outer loop ---------------------------------------------------------------
-    def solve(self, vec: cq.Vectors, z0: np.ndarray) -> Result | None:
-        """The QP's minimiser for the trial's vectors, starting from the last update's
-        active set (`warm`), else from the rows the unconstrained z0 violates; None where
-        this method does not apply (module doc)."""
-        W = self.W if self.W is not None and self.warm else self.violated(
-            self.applied(z0), vec, np.zeros(len(vec.l), np.int8))
+    def solve(self, vec: cq.Vectors, z0: np.ndarray, start: np.ndarray | None = None,
+              max_iter: int | None = None) -> Result | None:
+        """The QP's minimiser for the trial's vectors, starting from `start` (an active
+        set) if given, else from the last update's active set (`warm`), else from the rows
+        the unconstrained z0 violates; None where this method does not apply (module doc)
+        or does not converge within max_iter steps (None: `max_iter`)."""
+        W = start if start is not None else self.W if self.W is not None and self.warm \
+            else self.violated(self.applied(z0), vec, np.zeros(len(vec.l), np.int8))
         seen, careful, changes = set(), False, []
         self._last = None  # a new trial's vectors: the first step recomputes every stage
-        for step in range(1, self.max_iter + 1):
+        for step in range(1, (self.max_iter if max_iter is None else max_iter) + 1):
             W = self.repaired(W)
             sol = self.equality_qp(W, vec)
             if sol is None:

@@ -89,15 +89,21 @@ class Structure:
             self._built["m"] = _matrices(self)
         return self._built["m"]
 
-    def rows(self, z: np.ndarray) -> np.ndarray:
-        """G z, shape (n_rows,): the applied input's change a_k = P du_k + K_k dx_k
-        (effort rows), its differences (rate rows) and those of P du_k (feedforward rate
-        rows), from z without the matrix."""
+    def applied(self, z: np.ndarray) -> np.ndarray:
+        """The applied input's change a_k = P du_k + K_k dx_k of z, shape (N, nv)."""
         _, _, _, _, K_x, P_in = self.parts
         w = z.reshape(self.N, self.ns)
-        du, dx = w[:, :self.nv], w[:, self.nv:]
-        a = du @ P_in.T
-        a[1:] += np.einsum("kij,kj->ki", K_x[1:], dx[:-1])
+        a = w[:, :self.nv] @ P_in.T
+        a[1:] += np.einsum("kij,kj->ki", K_x[1:], w[:-1, self.nv:])
+        return a
+
+    def rows(self, z: np.ndarray) -> np.ndarray:
+        """G z, shape (n_rows,): the applied input's change a (`applied`, effort rows),
+        its differences (rate rows) and those of P du_k (feedforward rate rows), from z
+        without the matrix."""
+        P_in = self.parts[5]
+        du = z.reshape(self.N, self.ns)[:, :self.nv]
+        a = self.applied(z)
         out = []
         if self.effort_rows:
             out.append(a.ravel())

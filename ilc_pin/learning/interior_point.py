@@ -95,10 +95,7 @@ class InteriorPoint:
     # ---- rows and the LQ model's terms ----------------------------------------------
     def rows(self, a: np.ndarray) -> np.ndarray:
         """The rows' values of the applied inputs' change a (N, nv), shape (rows,)."""
-        parts = [a.ravel()] if self.effort else []
-        if self.rate:
-            parts.append((a[1:] - a[:-1]).ravel())
-        return np.concatenate(parts)
+        return self.m.Ga @ a.ravel()
 
     def to_stages(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """A per-row vector as (its effort part (N, nv), its rate part by stage (N, nv):
@@ -115,26 +112,26 @@ class InteriorPoint:
 
     def row_gradient(self, v: np.ndarray) -> float:
         """max |G^T v| of a per-row vector v (the rows' term of the gradient in a)."""
-        e, r = self.to_stages(v)
-        g = e + r
-        g[:-1] -= r[1:]
-        return float(np.abs(g).max())
+        return float(np.abs(self.m.Ga.T @ v).max())
+
+    def du(self, dx: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """du_k = P^-1 (a_k - K_k dx_k) at (dx_1..dx_N, a), shape (N, nv)."""
+        dx_prev = np.vstack([np.zeros((1, self.st.nx)), dx[:-1]])
+        return (a - np.matmul(self.m.K, dx_prev[:, :, None])[..., 0]) @ self.m.Pinv.T
 
     def cost_gradient(self, dx: np.ndarray, a: np.ndarray, vec: cq.Vectors
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(gx (N+1, nx), ga (N, nv), du (N, nv)): the cost's gradient in dx_k (k = 0..N)
-        and a_k at (dx_1..dx_N, a), the dynamics not eliminated, and du there."""
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """(gx (N+1, nx), ga (N, nv)): the cost's gradient in dx_k (k = 0..N) and a_k at
+        (dx_1..dx_N, a), the dynamics not eliminated."""
         m, st = self.m, self.st
         N, nv, nx = st.N, st.nv, st.nx
         cv = vec.c.reshape(N, st.ns)
-        dxa = np.vstack([np.zeros((1, nx)), dx])
-        du = (a - np.matmul(m.K, dxa[:-1, :, None])[..., 0]) @ m.Pinv.T
-        y = du @ m.RS.T + cv[:, :nv]
+        y = self.du(dx, a) @ m.RS.T + cv[:, :nv]
         ga = y @ m.Pinv
         gx = np.zeros((N + 1, nx))
         gx[:N] = -np.matmul(ga[:, None, :], m.K)[:, 0]
-        gx[1:] += np.matmul(m.CQC[1:], dxa[1:, :, None])[..., 0] + cv[:, nv:]
-        return gx, ga, du
+        gx[1:] += np.matmul(m.CQC[1:], dx[:, :, None])[..., 0] + cv[:, nv:]
+        return gx, ga
 
     def newton_step(self, sig: np.ndarray, gx: np.ndarray, ga: np.ndarray, gp: np.ndarray,
                     factor: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -159,10 +156,8 @@ class InteriorPoint:
 
     def _solve(self, vec: cq.Vectors, z0: np.ndarray) -> Result | None:
         m, st = self.m, self.st
-        du0, dx = cq.split(st, z0)
-        dx = dx.copy()
-        dx_prev = np.vstack([np.zeros((1, st.nx)), dx[:-1]])
-        a = du0 @ np.linalg.inv(m.Pinv).T + np.matmul(m.K, dx_prev[:, :, None])[..., 0]
+        dx = cq.split(st, z0)[1].copy()
+        a = st.applied(z0)
         w = (vec.h - vec.l) / 2.0
         lo, hi = vec.l / w, vec.h / w
         r = self.rows(a) / w
@@ -175,9 +170,10 @@ class InteriorPoint:
         # G^T (lam_u - lam_l) / w (in a)
         theta = self.row_gradient((pt.lam_u - pt.lam_l) / w)
         for it in range(1, self.max_iter + 1):
-            gx, ga, _ = self.cost_gradient(dx, a, vec)
+            gx, ga = self.cost_gradient(dx, a, vec)
             r = self.rows(a) / w
-            sys = _Newton(self, pt, r + pt.s_u - hi, -r + pt.s_l + lo, gx, ga, w)
+            sig = np.stack(self.to_stages((pt.lam_u / pt.s_u + pt.lam_l / pt.s_l) / w ** 2))
+            sys = _Newton(self, pt, r + pt.s_u - hi, -r + pt.s_l + lo, gx, ga, w, sig)
             mu = pt.mu()
             aff = sys.step(pt.s_u * pt.lam_u, pt.s_l * pt.lam_l, True)
             al = pt.max_step(aff)
@@ -213,8 +209,7 @@ class InteriorPoint:
             log.info("interior point: no convergence in %d iterations; PIQP takes over",
                      self.max_iter)
             return None
-        _, _, du = self.cost_gradient(dx, a, vec)
-        z = cq.stack(du, dx)
+        z = cq.stack(self.du(dx, a), dx)
         g = st.rows(z)
         pad = 1e-9 * np.maximum(1.0, np.abs(vec.h))
         if np.any(g > vec.h + pad) or np.any(g < vec.l - pad) or not m.states_within(z, vec):
@@ -233,14 +228,8 @@ class InteriorPoint:
         In the directions where only R weighs (R small) the cost is so flat that the
         interior point, within `tol` of the optimal cost, can be 1e-3 of du away from
         the minimiser, and a row with a scaled slack of 1e-4 there still be active."""
-        m = self.m
         W = np.where(s_u < self.polish_slack, 1, np.where(s_l < self.polish_slack, -1, 0))
-        kept = (m.W, m.warm, m.max_iter)
-        m.W, m.warm, m.max_iter = W.astype(np.int8), True, self.polish_steps
-        try:
-            found = m.solve(vec, np.zeros(0))
-        finally:
-            m.W, m.warm, m.max_iter = kept
+        found = self.m.solve(vec, np.zeros(0), W.astype(np.int8), self.polish_steps)
         return None if found is None else found.z
 
 
@@ -284,8 +273,9 @@ class _Step(_Point):
 @dataclass(frozen=True)
 class _Newton:
     """One iteration's Newton system: the point, its row residuals rp_u = r + s_u - h,
-    rp_l = -r + s_l + l (scaled), the cost's gradient (gx, ga) and the rows' half widths w;
-    `step` solves it for a complementarity right-hand side."""
+    rp_l = -r + s_l + l (scaled), the cost's gradient (gx, ga), the rows' half widths w and
+    the barrier weights sig (2, N, nv) of `InteriorPoint.newton_step`; `step` solves it for
+    a complementarity right-hand side."""
 
     ip: InteriorPoint
     pt: _Point
@@ -294,17 +284,17 @@ class _Newton:
     gx: np.ndarray
     ga: np.ndarray
     w: np.ndarray
+    sig: np.ndarray
 
     def step(self, rc_u: np.ndarray, rc_l: np.ndarray, factor: bool) -> _Step:
         """The direction for S lam = rc (each side): the slacks and multipliers
         eliminated, the rest is the LQ model (factor: with new barrier weights)."""
         p, w, ip = self.pt, self.w, self.ip
         S_u, S_l = p.lam_u / p.s_u, p.lam_l / p.s_l
-        sig = np.stack(ip.to_stages((S_u + S_l) / w ** 2))
         rho = ((p.lam_u - p.lam_l) + S_u * self.rp_u - rc_u / p.s_u - S_l * self.rp_l
                + rc_l / p.s_l) / w
         re, rr = ip.to_stages(rho)
-        ddx, da = ip.newton_step(sig, self.gx, self.ga + re + rr, -rr, factor)
+        ddx, da = ip.newton_step(self.sig, self.gx, self.ga + re + rr, -rr, factor)
         dr = ip.rows(da) / w
         ds_u, ds_l = -self.rp_u - dr, -self.rp_l + dr
         return _Step(ds_u, ds_l, (-rc_u - p.lam_u * ds_u) / p.s_u,
